@@ -1,0 +1,73 @@
+# cadp-server: one superbuild for the engine (core/), the gRPC server, the clients, tests and
+# benchmarks. Binaries land in build/bin/.
+cmake_minimum_required(VERSION 3.25)
+project(cadp_server VERSION 0.1.0 LANGUAGES CXX)
+
+option(CADP_BUILD_TESTS "Build the unit and end-to-end tests (CTest)" ON)
+option(CADP_BUILD_BENCHMARKS "Build the bench_* binaries" ON)
+option(CADP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(CADP_NATIVE_ARCH "Optimise for this machine (-march=native); OFF for portable x86-64" ON)
+option(CADP_WERROR "Treat warnings in project code as errors" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+# Release: -O3 and no asserts; the simulator and the networks live on the hot path.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+if(CADP_NATIVE_ARCH)
+  add_compile_options(-march=native)
+endif()
+if(CADP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(absl CONFIG REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+
+# Warnings for project code only (generated protobuf code is compiled without them).
+function(cadp_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow=local -Wno-sign-compare)
+  if(CADP_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+include_directories(${PROJECT_SOURCE_DIR})
+
+if(CADP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+
+# cadp_test(NAME name SOURCES ... LIBS ... [LABELS ...]): one GoogleTest binary registered with CTest.
+function(cadp_test)
+  cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${T_NAME} ${T_SOURCES})
+  set_target_properties(${T_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest_main GTest::gmock)
+  cadp_warnings(${T_NAME})
+  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS};unit")
+endfunction()
+
+add_subdirectory(core)
+add_subdirectory(protos)
+add_subdirectory(server)
+add_subdirectory(clients)
+if(CADP_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
+if(CADP_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,13 @@
+add_library(cadp_envs
+  environment.cc
+  registry.cc
+  matrix/matrix_games.cc
+)
+target_link_libraries(cadp_envs PUBLIC cadp_util absl::span absl::flat_hash_map)
+cadp_warnings(cadp_envs)
+
+if(CADP_BUILD_TESTS)
+  # The shared harness every registered scenario runs.
+  cadp_test(NAME envs_conformance_test SOURCES conformance_test.cc LIBS cadp_envs)
+  cadp_test(NAME envs_test SOURCES environment_test.cc matrix/matrix_games_test.cc LIBS cadp_envs)
+endif()

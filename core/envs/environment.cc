@@ -1,0 +1,77 @@
+#include "core/envs/environment.h"
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+
+namespace cadp {
+
+void Environment::Reset(std::optional<uint64_t> seed) {
+  if (seed.has_value()) rng_.Seed(*seed);
+  episode_step_ = 0;
+  needs_reset_ = false;
+  DoReset();
+}
+
+absl::Status Environment::Validate(absl::Span<const int32_t> actions) const {
+  const EnvironmentSpec& s = spec();
+  if (needs_reset_) {
+    return absl::FailedPreconditionError(
+        episode_step_ == 0 ? "environment was never reset; call Reset first"
+                           : "the episode has ended; call Reset before stepping again");
+  }
+  if (static_cast<int>(actions.size()) != s.n_agents) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("expected ", s.n_agents, " actions (one per agent), got ", actions.size()));
+  }
+  for (int agent = 0; agent < s.n_agents; ++agent) {
+    const int action = actions[agent];
+    if (action < 0 || action >= s.n_actions) {
+      return absl::InvalidArgumentError(absl::StrCat("agent ", agent, ": action ", action,
+                                                     " is out of range [0, ", s.n_actions, ")"));
+    }
+    if (!IsActionAvailable(agent, action)) {
+      std::vector<uint8_t> mask = AvailActions();
+      std::vector<int> row(mask.begin() + agent * s.n_actions,
+                           mask.begin() + (agent + 1) * s.n_actions);
+      return absl::InvalidArgumentError(absl::StrCat(
+          "agent ", agent, ": action ", action, " (", s.action_names[action],
+          ") is not available; avail_actions[", agent, "] = [", absl::StrJoin(row, ","), "]"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<StepResult> Environment::Step(absl::Span<const int32_t> actions) {
+  if (absl::Status st = Validate(actions); !st.ok()) return st;
+  StepResult result = DoStep(actions);
+  ++episode_step_;
+  result.info.episode_step = episode_step_;
+  if (!result.terminated && episode_step_ >= spec().episode_limit) {
+    // SMAC's time limit: the episode ends; PyMARL does not bootstrap it unless continuing_episode.
+    result.truncated = true;
+    result.info.episode_limit = true;
+    result.terminated = !continuing_episode_;
+  }
+  if (result.terminated || result.truncated) needs_reset_ = true;
+  return result;
+}
+
+std::vector<float> Environment::Observations() const {
+  std::vector<float> out(static_cast<size_t>(spec().n_agents) * spec().obs_size);
+  WriteObservations(absl::MakeSpan(out));
+  return out;
+}
+
+std::vector<float> Environment::State() const {
+  std::vector<float> out(spec().state_size);
+  WriteState(absl::MakeSpan(out));
+  return out;
+}
+
+std::vector<uint8_t> Environment::AvailActions() const {
+  std::vector<uint8_t> out(static_cast<size_t>(spec().n_agents) * spec().n_actions);
+  WriteAvailActions(absl::MakeSpan(out));
+  return out;
+}
+
+}  // namespace cadp

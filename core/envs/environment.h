@@ -1,0 +1,147 @@
+// Environment: one multi-agent episode-based environment with SMAC's API, in C++.
+//
+// An Environment has a fixed number of agents N, each choosing one of A discrete actions per step.
+// After Reset(), Observations [N x obs_size], State [state_size] and AvailActions [N x A] (0/1)
+// describe the current step; Step(actions) advances it with one action per agent and returns the
+// team reward. Dead agents keep their slot; only action 0 (no-op) is available to them.
+//
+// Time limits follow SMAC (design section 2): when the episode reaches spec().episode_limit
+// without a natural end, `truncated` is true and, unless the scenario was created with
+// `continuing_episode`, `terminated` is true as well; info.episode_limit says which happened.
+// Learners bootstrap only through non-terminated steps.
+//
+// Determinism: an environment created with seed s replays the same episodes for the same actions.
+// Reset(seed) restarts its random stream at `seed`; Reset() continues it.
+//
+// Thread-safety: external synchronization required (the server holds one mutex per environment).
+//
+// Example:
+//   ASSIGN_OR_RETURN(auto env, MakeEnvironment("matrix/penalty", {}, /*seed=*/1));
+//   env->Reset();
+//   std::vector<float> obs(env->spec().n_agents * env->spec().obs_size);
+//   env->WriteObservations(absl::MakeSpan(obs));
+//   ASSIGN_OR_RETURN(StepResult r, env->Step({0, 2}));
+#ifndef CADP_CORE_ENVS_ENVIRONMENT_H_
+#define CADP_CORE_ENVS_ENVIRONMENT_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "core/util/rng.h"
+
+namespace cadp {
+
+// Sizes and names of an environment, as PyMARL's get_env_info() plus feature names.
+struct EnvironmentSpec {
+  int n_agents = 0;
+  int n_actions = 0;
+  int obs_size = 0;
+  int state_size = 0;
+  int episode_limit = 0;
+  // Width of each ally's block at the start of the state (PyMARL2's env_info["unit_dim"]; QPLEX
+  // reads per-agent unit features from state[:, :n_agents * unit_dim]).
+  int unit_dim = 0;
+  std::vector<std::string> obs_feature_names;    // obs_size entries
+  std::vector<std::string> state_feature_names;  // state_size entries
+  std::vector<std::string> action_names;         // n_actions entries
+};
+
+// Per-step information, SMAC's info dict with fixed fields.
+struct StepInfo {
+  bool battle_won = false;
+  int dead_allies = 0;
+  int dead_enemies = 0;
+  bool episode_limit = false;  // the step hit the time limit (truncated)
+  int episode_step = 0;        // steps taken in this episode, including this one
+};
+
+struct StepResult {
+  float reward = 0.0f;
+  bool terminated = false;
+  bool truncated = false;
+  StepInfo info;
+};
+
+// One unit in a recorded frame (for rendering battles). Team 0 = allies (agents), 1 = enemies.
+struct UnitFrame {
+  int team = 0;
+  std::string unit_type;
+  float x = 0, y = 0;
+  float health = 0, health_max = 0;
+  float shield = 0, shield_max = 0;
+  bool alive = false;
+  int target = -1;  // index into Frame::units of the unit it attacks or heals, -1 for none
+};
+
+struct Frame {
+  int episode_step = 0;
+  float map_width = 0, map_height = 0;
+  std::vector<UnitFrame> units;
+};
+
+class Environment {
+ public:
+  virtual ~Environment() = default;
+  Environment(const Environment&) = delete;
+  Environment& operator=(const Environment&) = delete;
+
+  virtual const EnvironmentSpec& spec() const = 0;
+
+  // Starts a new episode. With a seed, the random stream restarts there; without, it continues.
+  void Reset(std::optional<uint64_t> seed = std::nullopt);
+
+  // Advances one step with one action per agent (actions.size() == n_agents).
+  // Errors (the environment is left unchanged):
+  //   FAILED_PRECONDITION - never reset, or the episode already ended (call Reset);
+  //   INVALID_ARGUMENT - wrong number of actions, an action out of [0, n_actions), or an action
+  //                      not available to its agent (the message names agent, action and mask).
+  absl::StatusOr<StepResult> Step(absl::Span<const int32_t> actions);
+
+  // Current step's observations, row-major [n_agents x obs_size], into `out` (exactly that size).
+  virtual void WriteObservations(absl::Span<float> out) const = 0;
+  // Current global state [state_size].
+  virtual void WriteState(absl::Span<float> out) const = 0;
+  // Current availability mask [n_agents x n_actions], 1 = available.
+  virtual void WriteAvailActions(absl::Span<uint8_t> out) const = 0;
+
+  // The current step as a frame of units, or nullopt for environments without units.
+  virtual std::optional<Frame> CurrentFrame() const { return std::nullopt; }
+
+  // Convenience copies of the Write* results (allocate; not for hot paths).
+  std::vector<float> Observations() const;
+  std::vector<float> State() const;
+  std::vector<uint8_t> AvailActions() const;
+
+  bool needs_reset() const { return needs_reset_; }
+  int episode_step() const { return episode_step_; }
+
+ protected:
+  explicit Environment(uint64_t seed, bool continuing_episode = false)
+      : rng_(seed), continuing_episode_(continuing_episode) {}
+
+  // Starts an episode using rng() for any randomness.
+  virtual void DoReset() = 0;
+  // Applies actions that Step() has validated. Returns the reward, `terminated` for a natural end
+  // (win, loss, the game's own end) and the info counters; Step() applies the time limit.
+  virtual StepResult DoStep(absl::Span<const int32_t> actions) = 0;
+  // Whether `action` is available to `agent` now; Step() validates with it.
+  virtual bool IsActionAvailable(int agent, int action) const = 0;
+
+  Rng& rng() { return rng_; }
+
+ private:
+  absl::Status Validate(absl::Span<const int32_t> actions) const;
+
+  Rng rng_;
+  bool continuing_episode_;
+  bool needs_reset_ = true;
+  int episode_step_ = 0;
+};
+
+}  // namespace cadp
+
+#endif  // CADP_CORE_ENVS_ENVIRONMENT_H_
