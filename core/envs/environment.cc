@@ -12,7 +12,7 @@ void Environment::Reset(std::optional<uint64_t> seed) {
   DoReset();
 }
 
-absl::Status Environment::Validate(absl::Span<const int32_t> actions) const {
+absl::Status Environment::CheckActions(absl::Span<const int32_t> actions) const {
   const EnvironmentSpec& s = spec();
   if (needs_reset_) {
     return absl::FailedPreconditionError(
@@ -42,7 +42,7 @@ absl::Status Environment::Validate(absl::Span<const int32_t> actions) const {
 }
 
 absl::StatusOr<StepResult> Environment::Step(absl::Span<const int32_t> actions) {
-  if (absl::Status st = Validate(actions); !st.ok()) return st;
+  if (absl::Status st = CheckActions(actions); !st.ok()) return st;
   StepResult result = DoStep(actions);
   ++episode_step_;
   result.info.episode_step = episode_step_;

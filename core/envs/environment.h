@@ -101,6 +101,10 @@ class Environment {
   //                      not available to its agent (the message names agent, action and mask).
   absl::StatusOr<StepResult> Step(absl::Span<const int32_t> actions);
 
+  // The checks of Step() without stepping: OK when Step(actions) would succeed. Lets a caller that
+  // steps several environments together reject a batch before changing any of them.
+  absl::Status CheckActions(absl::Span<const int32_t> actions) const;
+
   // Current step's observations, row-major [n_agents x obs_size], into `out` (exactly that size).
   virtual void WriteObservations(absl::Span<float> out) const = 0;
   // Current global state [state_size].
@@ -134,8 +138,6 @@ class Environment {
   Rng& rng() { return rng_; }
 
  private:
-  absl::Status Validate(absl::Span<const int32_t> actions) const;
-
   Rng rng_;
   bool continuing_episode_;
   bool needs_reset_ = true;

@@ -1,0 +1,76 @@
+// cadp-server: the gRPC server that owns environments, agent networks and training runs.
+//
+//   build/bin/cadp-server --address=127.0.0.1:50051 --data_dir=./var/cadp
+//
+// SIGINT and SIGTERM start a graceful shutdown from a watcher thread (never from inside a signal
+// handler, which can deadlock gRPC); the process exits 0 once the server has drained.
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdio>
+#include <iostream>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/time/time.h"
+#include "core/util/logging.h"
+#include "server/server.h"
+
+ABSL_FLAG(std::string, address, "127.0.0.1:50051",
+          "host:port to listen on (port 0 picks a free one). Binding beyond loopback, e.g. "
+          "0.0.0.0:50051, exposes an unauthenticated server: do it consciously.");
+ABSL_FLAG(std::string, data_dir, "./var/cadp", "Directory for runs, metrics and checkpoints.");
+ABSL_FLAG(int, max_environments, 1024, "Most environments open at once (RESOURCE_EXHAUSTED beyond).");
+ABSL_FLAG(int, max_message_bytes, 64 << 20, "Largest request or response in bytes.");
+ABSL_FLAG(std::string, log_level, "info", "debug, info, warning or error.");
+ABSL_FLAG(double, shutdown_grace_s, 5.0,
+          "Seconds calls in flight may take to finish after SIGTERM (keep under docker stop's 10).");
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("cadp-server [--address=HOST:PORT] [--data_dir=DIR] ...");
+  absl::ParseCommandLine(argc, argv);
+  auto level = cadp::ParseLogSeverity(absl::GetFlag(FLAGS_log_level));
+  if (!level.ok()) {
+    std::cerr << "cadp-server: " << level.status().message() << "\n";
+    return 2;
+  }
+  cadp::SetLogLevel(*level);
+
+  // Block the shutdown signals in every thread (gRPC's threads inherit this mask); the watcher
+  // thread receives them with sigwait.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  cadp::ServerOptions options;
+  options.address = absl::GetFlag(FLAGS_address);
+  options.data_dir = absl::GetFlag(FLAGS_data_dir);
+  options.max_environments = absl::GetFlag(FLAGS_max_environments);
+  options.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
+  options.shutdown_grace = absl::Seconds(absl::GetFlag(FLAGS_shutdown_grace_s));
+  auto server = cadp::CadpServer::Start(options);
+  if (!server.ok()) {
+    std::cerr << "cadp-server: " << server.status().message() << "\n";
+    return 1;
+  }
+  // One stdout line, flushed, so scripts and tests can read the bound port.
+  std::printf("cadp-server listening on %s (data dir %s)\n", (*server)->address().c_str(),
+              options.data_dir.c_str());
+  std::fflush(stdout);
+
+  std::thread watcher([&] {
+    int signal_number = 0;
+    sigwait(&signals, &signal_number);
+    CADP_LOG(INFO) << "received signal " << signal_number << "; shutting down";
+    (*server)->Shutdown();
+  });
+  (*server)->Wait();
+  watcher.join();
+  server->reset();
+  CADP_LOG(INFO) << "stopped";
+  return 0;
+}

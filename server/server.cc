@@ -1,0 +1,91 @@
+#include "server/server.h"
+
+#include <filesystem>
+#include <system_error>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "core/util/logging.h"
+#include "grpc/health/v1/health.pb.h"
+#include "server/environment_service.h"
+#include "server/pending_services.h"
+
+namespace cadp {
+
+struct CadpServer::Services {
+  Services(EnvironmentPool* pool, const std::atomic<bool>* draining) : environment(pool, draining) {}
+  EnvironmentServiceImpl environment;
+  PendingPolicyService policy;
+  PendingTrainingService training;
+};
+
+absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOptions& options) {
+  if (options.max_environments < 1) {
+    return absl::InvalidArgumentError("--max_environments must be at least 1");
+  }
+  if (options.max_message_bytes < 1024) {
+    return absl::InvalidArgumentError("--max_message_bytes must be at least 1024");
+  }
+  const size_t colon = options.address.rfind(':');
+  int requested_port = -1;
+  if (colon == std::string::npos ||
+      !absl::SimpleAtoi(options.address.substr(colon + 1), &requested_port) ||
+      requested_port < 0 || requested_port > 65535) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--address must be host:port (e.g. 127.0.0.1:50051), got '", options.address,
+                     "'"));
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(options.data_dir) / "runs", ec);
+  if (ec) {
+    return absl::PermissionDeniedError(
+        absl::StrCat("cannot create data dir ", options.data_dir, ": ", ec.message()));
+  }
+
+  std::unique_ptr<CadpServer> server(new CadpServer());
+  server->options_ = options;
+  server->pool_ = std::make_unique<EnvironmentPool>(options.max_environments);
+  server->services_ = std::make_unique<Services>(server->pool_.get(), &server->draining_);
+
+  // Touch the compiled-in health descriptors: that links them into the binary, so reflection can
+  // describe grpc.health.v1.Health (the default health service alone cannot; grpc#36665).
+  (void)grpc::health::v1::HealthCheckRequest::descriptor();
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int selected_port = 0;
+  builder.AddListeningPort(options.address, grpc::InsecureServerCredentials(), &selected_port);
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.RegisterService(&server->services_->environment);
+  builder.RegisterService(&server->services_->policy);
+  builder.RegisterService(&server->services_->training);
+  server->server_ = builder.BuildAndStart();
+  if (server->server_ == nullptr || selected_port == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", options.address,
+                                               " (in use, or not a local address?)"));
+  }
+  server->address_ = absl::StrCat(options.address.substr(0, colon), ":", selected_port);
+  server->server_->GetHealthCheckService()->SetServingStatus(true);
+  return server;
+}
+
+CadpServer::~CadpServer() {
+  Shutdown();
+  if (server_ != nullptr) server_->Wait();
+}
+
+void CadpServer::Shutdown() {
+  if (server_ == nullptr || draining_.exchange(true)) return;
+  CADP_LOG(INFO) << "draining: health NOT_SERVING, new calls UNAVAILABLE, grace "
+                 << absl::FormatDuration(options_.shutdown_grace);
+  server_->GetHealthCheckService()->SetServingStatus(false);
+  server_->Shutdown(absl::ToChronoTime(absl::Now() + options_.shutdown_grace));
+}
+
+void CadpServer::Wait() { server_->Wait(); }
+
+}  // namespace cadp

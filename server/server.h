@@ -1,0 +1,70 @@
+// CadpServer: the gRPC server process's services, health and reflection, and graceful shutdown.
+//
+// Start() binds the address, registers EnvironmentService, PolicyService and TrainingService,
+// the gRPC health service (SERVING once started, NOT_SERVING while draining) and server reflection
+// (v1alpha, what Debian's gRPC 1.51 serves; buf curl falls back to it).
+// Shutdown() may be called from any thread except a gRPC handler or a signal handler (main.cc
+// calls it from a signal-watcher thread); it drains for at most the grace period.
+//
+// Example:
+//   ASSIGN_OR_RETURN(auto server, CadpServer::Start(options));
+//   server->Wait();  // until Shutdown()
+#ifndef CADP_SERVER_SERVER_H_
+#define CADP_SERVER_SERVER_H_
+
+#include <atomic>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "grpcpp/server.h"
+#include "server/environment_pool.h"
+
+namespace cadp {
+
+struct ServerOptions {
+  // host:port; port 0 picks a free port (see CadpServer::address()).
+  std::string address = "127.0.0.1:50051";
+  std::string data_dir = "./var/cadp";
+  int max_environments = 1024;
+  // Largest request or response in bytes.
+  int max_message_bytes = 64 << 20;
+  // How long Shutdown() lets calls in flight finish before cancelling them.
+  absl::Duration shutdown_grace = absl::Seconds(5);
+};
+
+class CadpServer {
+ public:
+  // Creates the data dir if needed and starts serving. INVALID_ARGUMENT for bad options,
+  // UNAVAILABLE when the address cannot be bound, PERMISSION_DENIED for an unwritable data dir.
+  static absl::StatusOr<std::unique_ptr<CadpServer>> Start(const ServerOptions& options);
+
+  ~CadpServer();
+  CadpServer(const CadpServer&) = delete;
+  CadpServer& operator=(const CadpServer&) = delete;
+
+  // The bound address with the actual port.
+  const std::string& address() const { return address_; }
+
+  // Health NOT_SERVING, new calls UNAVAILABLE, then gRPC shutdown with the grace deadline.
+  // Idempotent.
+  void Shutdown();
+  // Blocks until the server has shut down.
+  void Wait();
+
+ private:
+  CadpServer() = default;
+
+  struct Services;
+  ServerOptions options_;
+  std::string address_;
+  std::atomic<bool> draining_{false};
+  std::unique_ptr<EnvironmentPool> pool_;
+  std::unique_ptr<Services> services_;
+  std::unique_ptr<grpc::Server> server_;
+};
+
+}  // namespace cadp
+
+#endif  // CADP_SERVER_SERVER_H_
