@@ -1,1 +1,1 @@
-# Filled in by the foundation issue.
+add_subdirectory(cpp)

@@ -62,3 +62,11 @@ add_custom_command(
   COMMENT "Generating Python stubs into clients/python/cadp_client/_gen"
   VERBATIM)
 add_custom_target(cadp_python_stubs ALL DEPENDS ${PY_STUBS})
+
+# Hand-written helpers for the API's own types, shared by the server and the C++ client.
+add_library(cadp_api tensor_codec.cc)
+target_link_libraries(cadp_api PUBLIC cadp_proto absl::status absl::statusor absl::strings absl::span)
+cadp_warnings(cadp_api)
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME api_test SOURCES tensor_codec_test.cc LIBS cadp_api)
+endif()

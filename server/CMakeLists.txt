@@ -5,9 +5,8 @@ add_library(cadp_server_lib
   environment_service.cc
   pending_services.cc
   server.cc
-  tensor_codec.cc
 )
-target_link_libraries(cadp_server_lib PUBLIC cadp_envs cadp_proto gRPC::grpc++
+target_link_libraries(cadp_server_lib PUBLIC cadp_envs cadp_api gRPC::grpc++
                       gRPC::grpc++_reflection absl::flat_hash_set)
 cadp_warnings(cadp_server_lib)
 
@@ -16,6 +15,6 @@ target_link_libraries(cadp-server PRIVATE cadp_server_lib absl::flags absl::flag
 cadp_warnings(cadp-server)
 
 if(CADP_BUILD_TESTS)
-  cadp_test(NAME server_test SOURCES environment_pool_test.cc tensor_codec_test.cc
+  cadp_test(NAME server_test SOURCES environment_pool_test.cc
             LIBS cadp_server_lib)
 endif()

@@ -1,6 +1,6 @@
 #include "server/convert.h"
 
-#include "server/tensor_codec.h"
+#include "protos/tensor_codec.h"
 
 namespace cadp {
 

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 
-#include "absl/strings/str_cat.h"
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/str_cat.h"
 #include "core/util/status_macros.h"
 
 namespace cadp {
@@ -52,10 +52,9 @@ absl::StatusOr<EnvironmentBatchData> StartBatch(
   out.spec = handles[0]->env->spec();
   for (const auto& h : handles) {
     if (!SameLayout(h->env->spec(), out.spec)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("environments ", handles[0]->env_id, " (", handles[0]->scenario, ") and ",
-                       h->env_id, " (", h->scenario,
-                       ") have different sizes and cannot be batched in one call"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "environments ", handles[0]->env_id, " (", handles[0]->scenario, ") and ", h->env_id,
+          " (", h->scenario, ") have different sizes and cannot be batched in one call"));
     }
   }
   const size_t b = handles.size();
@@ -83,10 +82,10 @@ absl::StatusOr<EnvironmentPool::Created> EnvironmentPool::Create(
   {
     absl::MutexLock lock(&mu_);
     if (static_cast<int64_t>(handles_.size()) + count > max_environments_) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "creating ", count, " environments would exceed the server's limit of ",
-          max_environments_, " (", handles_.size(),
-          " open); close some with CloseEnvironments or raise --max_environments"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat("creating ", count, " environments would exceed the server's limit of ",
+                       max_environments_, " (", handles_.size(),
+                       " open); close some with CloseEnvironments or raise --max_environments"));
     }
   }
   // Build outside the pool lock: creating a large scenario may take a moment.
@@ -109,9 +108,9 @@ absl::StatusOr<EnvironmentPool::Created> EnvironmentPool::Create(
     absl::MutexLock lock(&mu_);
     // Checked again: another call may have created environments meanwhile.
     if (static_cast<int64_t>(handles_.size()) + count > max_environments_) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "creating ", count, " environments would exceed the server's limit of ",
-          max_environments_, " (", handles_.size(), " open)"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat("creating ", count, " environments would exceed the server's limit of ",
+                       max_environments_, " (", handles_.size(), " open)"));
     }
     for (auto& h : made) {
       h->env_id = absl::StrCat("env-", next_id_++);
@@ -148,9 +147,9 @@ absl::StatusOr<EnvironmentBatchData> EnvironmentPool::Reset(absl::Span<const std
                                                             absl::Span<const uint64_t> seeds) {
   ASSIGN_OR_RETURN(auto handles, Find(env_ids));
   if (!seeds.empty() && seeds.size() != handles.size()) {
-    return absl::InvalidArgumentError(absl::StrCat("seeds must be empty or one per environment: ",
-                                                   seeds.size(), " seeds for ", handles.size(),
-                                                   " environments"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("seeds must be empty or one per environment: ", seeds.size(), " seeds for ",
+                     handles.size(), " environments"));
   }
   BatchLock lock(handles);
   ASSIGN_OR_RETURN(EnvironmentBatchData out, StartBatch(env_ids, handles));
@@ -177,9 +176,9 @@ absl::StatusOr<EnvironmentBatchData> EnvironmentPool::Step(absl::Span<const std:
   ASSIGN_OR_RETURN(EnvironmentBatchData out, StartBatch(env_ids, handles));
   const size_t n = out.spec.n_agents;
   if (actions.size() != handles.size() * n) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "expected ", handles.size() * n, " actions (", handles.size(), " environments x ", n,
-        " agents, env-major), got ", actions.size()));
+    return absl::InvalidArgumentError(absl::StrCat("expected ", handles.size() * n, " actions (",
+                                                   handles.size(), " environments x ", n,
+                                                   " agents, env-major), got ", actions.size()));
   }
   // Check all, then step all: a bad request changes no environment.
   for (size_t i = 0; i < handles.size(); ++i) {

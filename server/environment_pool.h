@@ -39,9 +39,9 @@ struct EnvironmentCounters {
 // The state of B environments after a reset or step, dense and env-major.
 struct EnvironmentBatchData {
   std::vector<std::string> env_ids;
-  EnvironmentSpec spec;            // shared by all environments of the batch
-  std::vector<float> observations;  // [B, N, obs_size]
-  std::vector<float> state;         // [B, state_size]
+  EnvironmentSpec spec;                // shared by all environments of the batch
+  std::vector<float> observations;     // [B, N, obs_size]
+  std::vector<float> state;            // [B, state_size]
   std::vector<uint8_t> avail_actions;  // [B, N, n_actions]
   std::vector<StepResult> results;     // [B]; zero rewards and default info after a reset
 };
@@ -121,7 +121,8 @@ class EnvironmentPool {
  private:
   const int max_environments_;
   mutable absl::Mutex mu_;
-  absl::flat_hash_map<std::string, std::shared_ptr<EnvironmentHandle>> handles_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, std::shared_ptr<EnvironmentHandle>> handles_
+      ABSL_GUARDED_BY(mu_);
   int64_t next_id_ ABSL_GUARDED_BY(mu_) = 1;
 };
 

@@ -62,9 +62,10 @@ grpc::ServerUnaryReactor* EnvironmentServiceImpl::CreateEnvironments(
     }
     std::map<std::string, std::string> options(request->options().begin(),
                                                request->options().end());
-    ASSIGN_OR_RETURN(auto created,
-                     pool_->Create(request->scenario(), request->count() == 0 ? 1 : request->count(),
-                                   request->seed(), options, request->record_frames()));
+    ASSIGN_OR_RETURN(
+        auto created,
+        pool_->Create(request->scenario(), request->count() == 0 ? 1 : request->count(),
+                      request->seed(), options, request->record_frames()));
     response->mutable_env_ids()->Assign(created.env_ids.begin(), created.env_ids.end());
     ToProto(created.spec, response->mutable_spec());
     return absl::OkStatus();
@@ -86,10 +87,10 @@ grpc::ServerUnaryReactor* EnvironmentServiceImpl::StepEnvironments(
     grpc::CallbackServerContext* ctx, const v1::StepEnvironmentsRequest* request,
     v1::StepEnvironmentsResponse* response) {
   return Handle(ctx, draining_, [&]() -> absl::Status {
-    ASSIGN_OR_RETURN(EnvironmentBatchData batch,
-                     pool_->Step(Ids(request->env_ids()),
-                                 absl::MakeConstSpan(request->actions().data(),
-                                                     request->actions().size())));
+    ASSIGN_OR_RETURN(
+        EnvironmentBatchData batch,
+        pool_->Step(Ids(request->env_ids()),
+                    absl::MakeConstSpan(request->actions().data(), request->actions().size())));
     ToProto(batch, request->encoding(), response->mutable_batch());
     return absl::OkStatus();
   });

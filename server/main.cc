@@ -22,11 +22,13 @@ ABSL_FLAG(std::string, address, "127.0.0.1:50051",
           "host:port to listen on (port 0 picks a free one). Binding beyond loopback, e.g. "
           "0.0.0.0:50051, exposes an unauthenticated server: do it consciously.");
 ABSL_FLAG(std::string, data_dir, "./var/cadp", "Directory for runs, metrics and checkpoints.");
-ABSL_FLAG(int, max_environments, 1024, "Most environments open at once (RESOURCE_EXHAUSTED beyond).");
+ABSL_FLAG(int, max_environments, 1024,
+          "Most environments open at once (RESOURCE_EXHAUSTED beyond).");
 ABSL_FLAG(int, max_message_bytes, 64 << 20, "Largest request or response in bytes.");
 ABSL_FLAG(std::string, log_level, "info", "debug, info, warning or error.");
-ABSL_FLAG(double, shutdown_grace_s, 5.0,
-          "Seconds calls in flight may take to finish after SIGTERM (keep under docker stop's 10).");
+ABSL_FLAG(
+    double, shutdown_grace_s, 5.0,
+    "Seconds calls in flight may take to finish after SIGTERM (keep under docker stop's 10).");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("cadp-server [--address=HOST:PORT] [--data_dir=DIR] ...");

@@ -58,10 +58,10 @@ grpc::ServerUnaryReactor* PendingPolicyService::ExportPolicy(grpc::CallbackServe
   return Unimplemented(ctx, kPolicyPending, "ExportPolicy");
 }
 
-#define CADP_PENDING_UNARY(Method)                                                         \
-  grpc::ServerUnaryReactor* PendingTrainingService::Method(                                \
+#define CADP_PENDING_UNARY(Method)                                                           \
+  grpc::ServerUnaryReactor* PendingTrainingService::Method(                                  \
       grpc::CallbackServerContext* ctx, const v1::Method##Request*, v1::Method##Response*) { \
-    return Unimplemented(ctx, kTrainingPending, #Method);                                  \
+    return Unimplemented(ctx, kTrainingPending, #Method);                                    \
   }
 CADP_PENDING_UNARY(ListPresets)
 CADP_PENDING_UNARY(CreateRun)

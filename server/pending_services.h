@@ -27,7 +27,7 @@ class PendingPolicyService final : public v1::PolicyService::CallbackService {
 
 class PendingTrainingService final : public v1::TrainingService::CallbackService {
  public:
-#define CADP_PENDING_UNARY(Method)                                                           \
+#define CADP_PENDING_UNARY(Method)                                                               \
   grpc::ServerUnaryReactor* Method(grpc::CallbackServerContext* ctx, const v1::Method##Request*, \
                                    v1::Method##Response*) override;
   CADP_PENDING_UNARY(ListPresets)

@@ -5,18 +5,19 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "core/util/logging.h"
+#include "grpc/health/v1/health.pb.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
-#include "core/util/logging.h"
-#include "grpc/health/v1/health.pb.h"
 #include "server/environment_service.h"
 #include "server/pending_services.h"
 
 namespace cadp {
 
 struct CadpServer::Services {
-  Services(EnvironmentPool* pool, const std::atomic<bool>* draining) : environment(pool, draining) {}
+  Services(EnvironmentPool* pool, const std::atomic<bool>* draining)
+      : environment(pool, draining) {}
   EnvironmentServiceImpl environment;
   PendingPolicyService policy;
   PendingTrainingService training;
@@ -32,11 +33,10 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   const size_t colon = options.address.rfind(':');
   int requested_port = -1;
   if (colon == std::string::npos ||
-      !absl::SimpleAtoi(options.address.substr(colon + 1), &requested_port) ||
-      requested_port < 0 || requested_port > 65535) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--address must be host:port (e.g. 127.0.0.1:50051), got '", options.address,
-                     "'"));
+      !absl::SimpleAtoi(options.address.substr(colon + 1), &requested_port) || requested_port < 0 ||
+      requested_port > 65535) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--address must be host:port (e.g. 127.0.0.1:50051), got '", options.address, "'"));
   }
   std::error_code ec;
   std::filesystem::create_directories(std::filesystem::path(options.data_dir) / "runs", ec);
@@ -65,8 +65,8 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   builder.RegisterService(&server->services_->training);
   server->server_ = builder.BuildAndStart();
   if (server->server_ == nullptr || selected_port == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", options.address,
-                                               " (in use, or not a local address?)"));
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", options.address, " (in use, or not a local address?)"));
   }
   server->address_ = absl::StrCat(options.address.substr(0, colon), ":", selected_port);
   server->server_->GetHealthCheckService()->SetServingStatus(true);

@@ -1,4 +1,4 @@
-#include "server/tensor_codec.h"
+#include "protos/tensor_codec.h"
 
 #include <vector>
 
@@ -36,6 +36,12 @@ TEST(TensorCodecTest, RejectsWrongShapeDtypeAndSize) {
   EncodeTensor(absl::MakeConstSpan(bits), {3}, v1::TENSOR_ENCODING_VALUES, &mask);
   EXPECT_EQ(mask.dtype(), v1::DTYPE_UINT8);
   EXPECT_EQ(mask.int32_values().values(1), 0);
+  EXPECT_EQ(*DecodeMaskTensor(mask, {3}, "mask"), bits);
+  EncodeTensor(absl::MakeConstSpan(bits), {3}, v1::TENSOR_ENCODING_BYTES, &mask);
+  EXPECT_EQ(*DecodeMaskTensor(mask, {-1}, "mask"), bits);
+  mask.set_data(std::string("\x01\x02\x00", 3));
+  EXPECT_EQ(DecodeMaskTensor(mask, {3}, "mask").status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

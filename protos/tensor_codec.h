@@ -1,7 +1,8 @@
 // Tensor <-> dense array conversion for the cadp.v1.Tensor message (row-major, little-endian
-// bytes or readable values; design section 3).
-#ifndef CADP_SERVER_TENSOR_CODEC_H_
-#define CADP_SERVER_TENSOR_CODEC_H_
+// bytes or readable values; design section 3). Part of the API library: the server and the C++
+// client share it.
+#ifndef CADP_PROTOS_TENSOR_CODEC_H_
+#define CADP_PROTOS_TENSOR_CODEC_H_
 
 #include <cstdint>
 #include <vector>
@@ -24,7 +25,11 @@ void EncodeTensor(absl::Span<const uint8_t> values, absl::Span<const int64_t> sh
 absl::StatusOr<std::vector<float>> DecodeFloatTensor(const v1::Tensor& tensor,
                                                      absl::Span<const int64_t> expected_shape,
                                                      absl::string_view name);
+// Reads a 0/1 mask given as UINT8 or INT32 (values must be 0 or 1), same shape rules.
+absl::StatusOr<std::vector<uint8_t>> DecodeMaskTensor(const v1::Tensor& tensor,
+                                                      absl::Span<const int64_t> expected_shape,
+                                                      absl::string_view name);
 
 }  // namespace cadp
 
-#endif  // CADP_SERVER_TENSOR_CODEC_H_
+#endif  // CADP_PROTOS_TENSOR_CODEC_H_

@@ -1,0 +1,233 @@
+"""Client: a numpy-first wrapper over the cadp.v1 gRPC services."""
+import dataclasses
+from typing import Dict, List, Optional, Sequence
+
+import grpc
+import numpy as np
+
+from cadp_client import _proto as pb
+from cadp_client.tensors import to_numpy
+
+DEFAULT_ADDRESS = "127.0.0.1:50051"
+
+
+class CadpError(Exception):
+    """A failed call: `code` is the grpc.StatusCode, `details` the server's message.
+
+    >>> try:
+    ...     client.create_environments("matrix/nope")
+    ... except CadpError as e:
+    ...     assert e.code == grpc.StatusCode.NOT_FOUND
+    """
+
+    def __init__(self, code: grpc.StatusCode, details: str):
+        super().__init__("%s: %s" % (code.name, details))
+        self.code = code
+        self.details = details
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvSpec:
+    """A scenario's sizes and names (the proto EnvironmentSpec)."""
+    n_agents: int
+    n_actions: int
+    obs_size: int
+    state_size: int
+    episode_limit: int
+    unit_dim: int
+    obs_feature_names: List[str]
+    state_feature_names: List[str]
+    action_names: List[str]
+
+    @classmethod
+    def from_proto(cls, p) -> "EnvSpec":
+        return cls(p.n_agents, p.n_actions, p.obs_size, p.state_size, p.episode_limit, p.unit_dim,
+                   list(p.obs_feature_names), list(p.state_feature_names), list(p.action_names))
+
+    def env_info(self) -> Dict[str, int]:
+        """SMAC's get_env_info() dictionary."""
+        return {"n_agents": self.n_agents, "n_actions": self.n_actions,
+                "obs_shape": self.obs_size, "state_shape": self.state_size,
+                "episode_limit": self.episode_limit, "unit_dim": self.unit_dim}
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    spec: EnvSpec
+    options: List[Dict[str, str]]
+
+
+@dataclasses.dataclass
+class Batch:
+    """B environments after a reset or a step, under SMAC's names.
+
+    obs [B, N, obs_size] float32, state [B, state_size] float32, avail_actions [B, N, n_actions]
+    uint8, reward [B] float32, terminated [B] bool, truncated [B] bool, info: B dicts with
+    battle_won, dead_allies, dead_enemies, episode_limit, episode_step.
+    """
+    env_ids: List[str]
+    obs: np.ndarray
+    state: np.ndarray
+    avail_actions: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    info: List[dict]
+
+    @classmethod
+    def from_proto(cls, b) -> "Batch":
+        info = [{"battle_won": i.battle_won, "dead_allies": i.dead_allies,
+                 "dead_enemies": i.dead_enemies, "episode_limit": i.episode_limit,
+                 "episode_step": i.episode_step} for i in b.infos]
+        return cls(list(b.env_ids), to_numpy(b.observations), to_numpy(b.state),
+                   to_numpy(b.avail_actions), np.asarray(b.rewards, np.float32),
+                   np.asarray(b.terminated, bool), np.asarray(b.truncated, bool), info)
+
+    @property
+    def done(self) -> np.ndarray:
+        """Episode over (terminated or truncated), per environment."""
+        return self.terminated | self.truncated
+
+
+class Environments:
+    """Server-owned environments of one scenario; close them (or use `with`) when done.
+
+    >>> with client.create_environments("matrix/penalty", count=4, seed=1) as envs:
+    ...     batch = envs.reset()
+    ...     batch = envs.step(np.zeros((4, envs.spec.n_agents), np.int32))
+    """
+
+    def __init__(self, client: "Client", env_ids: Sequence[str], spec: EnvSpec, scenario: str):
+        self._client = client
+        self.env_ids = list(env_ids)
+        self.spec = spec
+        self.scenario = scenario
+        self._closed = False
+
+    def __len__(self) -> int:
+        return len(self.env_ids)
+
+    def reset(self, seeds: Optional[Sequence[int]] = None) -> Batch:
+        """Starts new episodes; with seeds (one per env), each env's random stream restarts."""
+        r = self._client._call(self._client._env.ResetEnvironments,
+                               pb.environment_pb2.ResetEnvironmentsRequest(
+                                   env_ids=self.env_ids, seeds=list(seeds or [])))
+        return Batch.from_proto(r.batch)
+
+    def step(self, actions) -> Batch:
+        """Steps every environment; `actions` is [B, N] (or flat B*N) integers."""
+        flat = np.asarray(actions, dtype=np.int64).reshape(-1)
+        r = self._client._call(self._client._env.StepEnvironments,
+                               pb.environment_pb2.StepEnvironmentsRequest(
+                                   env_ids=self.env_ids, actions=[int(a) for a in flat]))
+        return Batch.from_proto(r.batch)
+
+    def stats(self) -> dict:
+        """Finished episodes, wins, win_rate, mean_return and steps, summed over the envs."""
+        r = self._client._call(self._client._env.GetEnvironmentStats,
+                               pb.environment_pb2.GetEnvironmentStatsRequest(env_ids=self.env_ids))
+        t = r.total
+        return {"episodes": t.episodes, "wins": t.wins, "win_rate": t.win_rate,
+                "mean_return": t.mean_return, "steps": t.steps}
+
+    def frames(self, index: int = 0) -> List[dict]:
+        """Recorded frames of environment `index`'s current or last episode (record_frames)."""
+        r = self._client._call(self._client._env.GetFrames,
+                               pb.environment_pb2.GetFramesRequest(env_id=self.env_ids[index]))
+        return [frame_to_dict(f) for f in r.frames]
+
+    def close(self) -> None:
+        if not self._closed:
+            self._client._call(self._client._env.CloseEnvironments,
+                               pb.environment_pb2.CloseEnvironmentsRequest(env_ids=self.env_ids))
+            self._closed = True
+
+    def __enter__(self) -> "Environments":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def frame_to_dict(f) -> dict:
+    return {"episode_step": f.episode_step, "map_width": f.map_width, "map_height": f.map_height,
+            "units": [{"team": u.team, "unit_type": u.unit_type, "x": u.x, "y": u.y,
+                       "health": u.health, "health_max": u.health_max, "shield": u.shield,
+                       "shield_max": u.shield_max, "alive": u.alive, "target": u.target}
+                      for u in f.units]}
+
+
+class Client:
+    """A connection to a cadp-server. Every call has a deadline (`timeout` seconds).
+
+    >>> with Client("127.0.0.1:50051") as client:
+    ...     print([s.name for s in client.scenarios("matrix/")])
+    """
+
+    def __init__(self, address: str = DEFAULT_ADDRESS, timeout: float = 10.0,
+                 max_message_bytes: int = 64 << 20):
+        self.address = address
+        self.timeout = timeout
+        self._channel = grpc.insecure_channel(address, options=[
+            ("grpc.max_receive_message_length", max_message_bytes),
+            ("grpc.max_send_message_length", max_message_bytes)])
+        self._env = pb.environment_pb2_grpc.EnvironmentServiceStub(self._channel)
+        self._policy = pb.policy_pb2_grpc.PolicyServiceStub(self._channel)
+        self._training = pb.training_pb2_grpc.TrainingServiceStub(self._channel)
+        self._health = pb.health_pb2_grpc.HealthStub(self._channel)
+
+    def _call(self, method, request, timeout: Optional[float] = None):
+        try:
+            return method(request, timeout=self.timeout if timeout is None else timeout)
+        except grpc.RpcError as e:
+            raise CadpError(e.code(), e.details() or "") from None
+
+    def health(self, service: str = "") -> str:
+        """"SERVING", "NOT_SERVING", ... for the server (or one service)."""
+        r = self._call(self._health.Check, pb.health_pb2.HealthCheckRequest(service=service))
+        return pb.health_pb2.HealthCheckResponse.ServingStatus.Name(r.status)
+
+    def scenarios(self, prefix: str = "") -> List[Scenario]:
+        """The registered scenarios (optionally those whose name starts with `prefix`)."""
+        r = self._call(self._env.ListScenarios, pb.environment_pb2.ListScenariosRequest(prefix=prefix))
+        return [Scenario(s.name, s.description, EnvSpec.from_proto(s.spec),
+                         [{"name": o.name, "default_value": o.default_value,
+                           "description": o.description} for o in s.options])
+                for s in r.scenarios]
+
+    def scenario(self, name: str) -> Scenario:
+        """One scenario by exact name; CadpError(NOT_FOUND) if unknown."""
+        for s in self.scenarios(name):
+            if s.name == name:
+                return s
+        raise CadpError(grpc.StatusCode.NOT_FOUND, "unknown scenario '%s'" % name)
+
+    def create_environments(self, scenario: str, count: int = 1, seed: int = 0,
+                            options: Optional[Dict[str, object]] = None,
+                            record_frames: bool = False) -> Environments:
+        """Creates `count` environments (env i gets seed + i); reset them before stepping."""
+        opts = {k: (str(v).lower() if isinstance(v, bool) else str(v))
+                for k, v in (options or {}).items()}
+        r = self._call(self._env.CreateEnvironments, pb.environment_pb2.CreateEnvironmentsRequest(
+            scenario=scenario, count=count, seed=seed, options=opts, record_frames=record_frames))
+        return Environments(self, r.env_ids, EnvSpec.from_proto(r.spec), scenario)
+
+    def list_environments(self) -> List[dict]:
+        r = self._call(self._env.ListEnvironments, pb.environment_pb2.ListEnvironmentsRequest())
+        return [{"env_id": e.env_id, "scenario": e.scenario, "seed": e.seed,
+                 "options": dict(e.options), "episode_step": e.episode_step,
+                 "needs_reset": e.needs_reset} for e in r.environments]
+
+    def close(self) -> None:
+        self._channel.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
