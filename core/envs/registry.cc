@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
+#include "core/envs/combat/combat_env.h"
 #include "core/envs/matrix/matrix_games.h"
 #include "core/util/logging.h"
 
@@ -35,7 +36,10 @@ Registry& Storage() {
 // explicit rather than static self-registration.
 Registry& Builtins() {
   static absl::once_flag once;
-  absl::call_once(once, [] { RegisterMatrixScenarios(); });
+  absl::call_once(once, [] {
+    RegisterMatrixScenarios();
+    RegisterCombatScenarios();
+  });
   return Storage();
 }
 

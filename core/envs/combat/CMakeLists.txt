@@ -1,0 +1,19 @@
+# The SMAC-compatible combat simulator, compiled into cadp_envs so that the registry can call
+# RegisterCombatScenarios().
+target_sources(cadp_envs PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/units.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/scenarios.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/combat_env.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/scripted.cc
+)
+target_link_libraries(cadp_envs PUBLIC absl::status absl::statusor absl::strings)
+
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME combat_test SOURCES combat_test.cc scripted_test.cc LIBS cadp_envs)
+endif()
+
+if(CADP_BUILD_BENCHMARKS)
+  add_executable(bench_env_throughput ${PROJECT_SOURCE_DIR}/bench/bench_env_throughput.cc)
+  target_link_libraries(bench_env_throughput PRIVATE cadp_envs)
+  cadp_warnings(bench_env_throughput)
+endif()

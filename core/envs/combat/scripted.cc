@@ -1,0 +1,179 @@
+#include "core/envs/combat/scripted.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/envs/combat/combat_env.h"
+#include "core/util/status_macros.h"
+
+namespace cadp::combat {
+namespace {
+
+// The available move whose direction best points along (dx, dy); kStop if none helps.
+int MoveToward(const Environment& env, int agent, float dx, float dy) {
+  static constexpr int kMoves[4] = {kMoveNorth, kMoveSouth, kMoveEast, kMoveWest};
+  static constexpr float kDir[4][2] = {{0, 1}, {0, -1}, {1, 0}, {-1, 0}};
+  const auto& combat = static_cast<const CombatEnv&>(env);
+  const Unit& u = combat.units()[agent];
+  int best = kStop;
+  float best_dot = 1e-6f;
+  for (int m = 0; m < 4; ++m) {
+    const float x = u.x + kDir[m][0], y = u.y + kDir[m][1];
+    if (!combat.scenario().ground.PathableAt(x, y) || x >= kMapSize || y >= kMapSize) continue;
+    const float dot = kDir[m][0] * dx + kDir[m][1] * dy;
+    if (dot > best_dot) best_dot = dot, best = kMoves[m];
+  }
+  return best;
+}
+
+int FocusFire(const CombatEnv& env, int agent) {
+  const Unit& u = env.units()[agent];
+  if (!u.alive) return kNoOp;
+  const int n_agents = env.n_agents();
+  const int n_actions = env.spec().n_actions;
+  auto available = [&](int action) {
+    // Mirrors the mask (TargetAvailable) without going through the allocation-free public API.
+    const int k = action - kFirstTargetAction;
+    const int t = u.stats->healer ? k : n_agents + k;
+    if (u.stats->healer && (k >= n_agents || k == agent)) return false;
+    if (!u.stats->healer && k >= env.n_enemies()) return false;
+    const Unit& v = env.units()[t];
+    if (!v.alive || (u.stats->healer && v.stats->healer)) return false;
+    const float dx = v.x - u.x, dy = v.y - u.y;
+    return dx * dx + dy * dy <= u.shoot * u.shoot;
+  };
+  int best = -1;
+  float best_key = 1e30f;
+  for (int a = kFirstTargetAction; a < n_actions; ++a) {
+    if (!available(a)) continue;
+    const int k = a - kFirstTargetAction;
+    const Unit& v = env.units()[u.stats->healer ? k : n_agents + k];
+    // Lowest health first; among equals the nearest (ties are common at first contact).
+    const float key = (u.stats->healer ? v.health / v.health_max : v.health + v.shield) * 1e3f +
+                      std::hypot(v.x - u.x, v.y - u.y);
+    if (u.stats->healer && v.health >= v.health_max) continue;
+    if (key < best_key) best_key = key, best = a;
+  }
+  if (best >= 0) return best;
+  // Nothing to shoot (or heal): walk toward the nearest living enemy (medivac: nearest ally).
+  float best_d = 1e30f, tx = 0, ty = 0;
+  const int first = u.stats->healer ? 0 : n_agents;
+  const int last = u.stats->healer ? n_agents : static_cast<int>(env.units().size());
+  for (int i = first; i < last; ++i) {
+    const Unit& v = env.units()[i];
+    if (!v.alive || i == agent || v.stats->healer) continue;
+    const float d = std::hypot(v.x - u.x, v.y - u.y);
+    if (d < best_d) best_d = d, tx = v.x - u.x, ty = v.y - u.y;
+  }
+  if (best_d >= 1e30f) return kStop;
+  if (u.stats->healer && best_d < 2.0f) return kStop;
+  return MoveToward(env, agent, tx, ty);
+}
+
+}  // namespace
+
+absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name) {
+  if (name == "random") return ScriptedPolicy::kRandom;
+  if (name == "focus-fire" || name == "focus_fire") return ScriptedPolicy::kFocusFire;
+  if (name == "stop") return ScriptedPolicy::kStop;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown scripted policy '", name, "'; accepted: random, focus-fire, stop"));
+}
+
+std::vector<std::string> ScriptedPolicyNames() { return {"random", "focus-fire", "stop"}; }
+
+absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
+                                 absl::Span<int32_t> actions) {
+  const EnvironmentSpec& s = env.spec();
+  if (env.needs_reset()) {
+    return absl::FailedPreconditionError("the environment needs a reset before scripted actions");
+  }
+  if (static_cast<int>(actions.size()) != s.n_agents) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("expected room for ", s.n_agents, " actions, got ", actions.size()));
+  }
+  const auto* combat = dynamic_cast<const CombatEnv*>(&env);
+  switch (policy) {
+    case ScriptedPolicy::kRandom: {
+      std::vector<uint8_t> avail = env.AvailActions();
+      for (int i = 0; i < s.n_agents; ++i) {
+        int n = 0;
+        for (int a = 0; a < s.n_actions; ++a) n += avail[i * s.n_actions + a];
+        int pick = static_cast<int>(rng.UniformInt(n));
+        for (int a = 0; a < s.n_actions; ++a) {
+          if (avail[i * s.n_actions + a] && pick-- == 0) {
+            actions[i] = a;
+            break;
+          }
+        }
+      }
+      return absl::OkStatus();
+    }
+    case ScriptedPolicy::kStop:
+      if (combat == nullptr) {
+        return absl::InvalidArgumentError("the stop script needs a combat scenario");
+      }
+      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat->units()[i].alive ? kStop : kNoOp;
+      return absl::OkStatus();
+    case ScriptedPolicy::kFocusFire:
+      if (combat == nullptr) {
+        return absl::InvalidArgumentError("the focus-fire script needs a combat scenario");
+      }
+      for (int i = 0; i < s.n_agents; ++i) actions[i] = FocusFire(*combat, i);
+      return absl::OkStatus();
+  }
+  return absl::InternalError("unhandled scripted policy");
+}
+
+absl::StatusOr<std::vector<int32_t>> ScriptedActions(const Environment& env,
+                                                     absl::string_view policy, Rng& rng) {
+  ASSIGN_OR_RETURN(ScriptedPolicy p, ParseScriptedPolicy(policy));
+  std::vector<int32_t> actions(env.spec().n_agents);
+  RETURN_IF_ERROR(ScriptedActionsInto(env, p, rng, absl::MakeSpan(actions)));
+  return actions;
+}
+
+absl::StatusOr<ScriptResult> PlayScriptedEpisodes(Environment& env, absl::string_view policy,
+                                                  int episodes, uint64_t seed) {
+  ASSIGN_OR_RETURN(ScriptedPolicy p, ParseScriptedPolicy(policy));
+  if (episodes < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("episodes must be >= 1, got ", episodes));
+  }
+  Rng rng = Rng(seed).Fork(0x5C41);
+  std::vector<int32_t> actions(env.spec().n_agents);
+  ScriptResult r;
+  double total_return = 0, total_length = 0;
+  for (int e = 0; e < episodes; ++e) {
+    if (e == 0) {
+      env.Reset(seed);
+    } else {
+      env.Reset();
+    }
+    bool done = false;
+    while (!done) {
+      RETURN_IF_ERROR(ScriptedActionsInto(env, p, rng, absl::MakeSpan(actions)));
+      ASSIGN_OR_RETURN(StepResult step, env.Step(actions));
+      total_return += step.reward;
+      done = step.terminated || step.truncated;
+      if (done) {
+        r.wins += step.info.battle_won ? 1 : 0;
+        total_length += step.info.episode_step;
+      }
+    }
+  }
+  r.episodes = episodes;
+  r.win_rate = static_cast<double>(r.wins) / episodes;
+  r.mean_return = total_return / episodes;
+  r.mean_length = total_length / episodes;
+  return r;
+}
+
+absl::StatusOr<ScriptResult> PlayScriptedEpisodes(absl::string_view scenario,
+                                                  const EnvironmentOptions& options,
+                                                  absl::string_view policy, int episodes,
+                                                  uint64_t seed) {
+  ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnvironment(scenario, options, seed));
+  return PlayScriptedEpisodes(*env, policy, episodes, seed);
+}
+
+}  // namespace cadp::combat

@@ -1,0 +1,71 @@
+// Scripted policies for combat scenarios: baselines and sanity checks of whole battles.
+//
+//   random      a uniformly random available action per agent (any Environment)
+//   focus-fire  every agent attacks the lowest-health (HP + shield) enemy it can shoot, else moves
+//               toward the nearest living enemy; medivacs heal the most damaged ally in range,
+//               else follow the nearest ally (combat scenarios only)
+//   stop        every living agent stops (allied units never auto-attack, so this loses)
+//
+// The scripts read the true unit positions (CombatEnv::units()), as SMAC's scripted baselines do.
+// Thread-safety: the functions hold no state; each call needs its own Environment and Rng.
+//
+// Example:
+//   ASSIGN_OR_RETURN(auto env, MakeEnvironment("combat/3m", {}, /*seed=*/1));
+//   ASSIGN_OR_RETURN(ScriptResult r, PlayScriptedEpisodes(*env, "focus-fire", 100, /*seed=*/1));
+//   // r.win_rate, r.mean_return, r.mean_length
+#ifndef CADP_CORE_ENVS_COMBAT_SCRIPTED_H_
+#define CADP_CORE_ENVS_COMBAT_SCRIPTED_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/types/span.h"
+#include "core/envs/environment.h"
+#include "core/envs/registry.h"
+#include "core/util/rng.h"
+
+namespace cadp::combat {
+
+enum class ScriptedPolicy { kRandom, kFocusFire, kStop };
+
+// "random", "focus-fire" (or "focus_fire") and "stop"; INVALID_ARGUMENT naming them otherwise.
+absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name);
+
+// The accepted policy names, for help texts.
+std::vector<std::string> ScriptedPolicyNames();
+
+// Writes one action per agent for the current step of `env` into `actions` (size n_agents; no
+// allocation for kStop and kFocusFire). INVALID_ARGUMENT if focus-fire is asked of an
+// environment that is not a combat scenario, FAILED_PRECONDITION if the episode needs a reset.
+absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
+                                 absl::Span<int32_t> actions);
+
+// The same, returning a new vector.
+absl::StatusOr<std::vector<int32_t>> ScriptedActions(const Environment& env,
+                                                     absl::string_view policy, Rng& rng);
+
+struct ScriptResult {
+  int episodes = 0;
+  int wins = 0;
+  double win_rate = 0;     // battles won / episodes
+  double mean_return = 0;  // undiscounted episode return
+  double mean_length = 0;  // steps
+};
+
+// Plays `episodes` episodes of `policy` on `env`: the first reset uses `seed` (Reset(seed)), later
+// ones continue the stream; the policy's own randomness comes from a stream derived from `seed`.
+absl::StatusOr<ScriptResult> PlayScriptedEpisodes(Environment& env, absl::string_view policy,
+                                                  int episodes, uint64_t seed);
+
+// Creates scenario `scenario` (e.g. "combat/3m") with `options` and plays as above.
+absl::StatusOr<ScriptResult> PlayScriptedEpisodes(absl::string_view scenario,
+                                                  const EnvironmentOptions& options,
+                                                  absl::string_view policy, int episodes,
+                                                  uint64_t seed);
+
+}  // namespace cadp::combat
+
+#endif  // CADP_CORE_ENVS_COMBAT_SCRIPTED_H_

@@ -1,0 +1,62 @@
+// Scripted policies as sanity checks of whole battles (the simulator is never tuned to a script).
+#include "core/envs/combat/scripted.h"
+
+#include "core/envs/combat/combat_env.h"
+#include "gtest/gtest.h"
+
+namespace cadp::combat {
+namespace {
+
+TEST(ScriptedTest, ParsesPolicyNames) {
+  EXPECT_EQ(*ParseScriptedPolicy("random"), ScriptedPolicy::kRandom);
+  EXPECT_EQ(*ParseScriptedPolicy("focus-fire"), ScriptedPolicy::kFocusFire);
+  EXPECT_EQ(*ParseScriptedPolicy("stop"), ScriptedPolicy::kStop);
+  absl::StatusOr<ScriptedPolicy> bad = ParseScriptedPolicy("greedy");
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("focus-fire"), std::string::npos);
+}
+
+// In 3m the built-in AI usually shoots first (it reacts every game loop, the script every 0.5 s)
+// and its nearest-target rule concentrates fire on the front marine, so focus fire wins about
+// 40% there (docs/environments.md); with more units focus fire dominates.
+TEST(ScriptedTest, FocusFireBeatsRandomOn3mAndWinsMostOf8m) {
+  auto r3 = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 40, 1);
+  ASSERT_TRUE(r3.ok()) << r3.status();
+  EXPECT_GE(r3->win_rate, 0.2) << "mean_return " << r3->mean_return;
+  auto r8 = PlayScriptedEpisodes("combat/8m", EnvironmentOptions(), "focus-fire", 40, 1);
+  ASSERT_TRUE(r8.ok()) << r8.status();
+  EXPECT_GE(r8->win_rate, 0.5) << "mean_return " << r8->mean_return;
+}
+
+TEST(ScriptedTest, RandomAlmostNeverWins3m) {
+  auto r = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 40, 1);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_LE(r->win_rate, 0.1);
+}
+
+TEST(ScriptedTest, StopLoses3m) {
+  auto r = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "stop", 5, 1);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->wins, 0);
+  EXPECT_LT(r->mean_length, 60);  // lost before the time limit
+  EXPECT_EQ(r->mean_return, 0);   // no damage dealt
+}
+
+TEST(ScriptedTest, RandomAlmostNeverWins5mVs6m) {
+  auto r = PlayScriptedEpisodes("combat/5m_vs_6m", EnvironmentOptions(), "random", 20, 2);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_LE(r->win_rate, 0.1);
+}
+
+TEST(ScriptedTest, FocusFireNeedsACombatEnvironment) {
+  auto env = MakeEnvironment("matrix/climbing", EnvironmentOptions(), 1);
+  ASSERT_TRUE(env.ok());
+  (*env)->Reset();
+  Rng rng(1);
+  EXPECT_EQ(ScriptedActions(**env, "focus-fire", rng).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(ScriptedActions(**env, "random", rng).ok());
+}
+
+}  // namespace
+}  // namespace cadp::combat
