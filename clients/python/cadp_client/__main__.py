@@ -25,7 +25,8 @@ def _scenarios(client: Client, args) -> int:
 def _env_spec(client: Client, args) -> int:
     s = client.scenario(args.name)
     if args.json:
-        out = {"name": s.name, "description": s.description, **s.spec.to_dict(),
+        # The layout of cadpctl env-spec --json: the proto Scenario message with field names.
+        out = {"name": s.name, "description": s.description, "spec": s.spec.to_dict(),
                "options": s.options}
         print(json.dumps(out, indent=2))
         return 0

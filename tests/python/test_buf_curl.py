@@ -1,0 +1,80 @@
+"""The server through `buf curl` (the grpcurl equivalent, from tools/node_modules), JSON in and
+out, with reflection: what a person types by hand."""
+import json
+import subprocess
+
+from conftest import BUF
+
+
+def buf_curl(server, method=None, body=None, *extra):
+    args = [BUF, "curl", "--protocol", "grpc", "--http2-prior-knowledge", *extra]
+    if body is not None:
+        args += ["-d", json.dumps(body)]
+    url = "http://%s" % server.address + ("/" + method if method else "")
+    proc = subprocess.run(args + [url], capture_output=True, text=True, timeout=60)
+    return proc
+
+
+def call(server, method, body):
+    proc = buf_curl(server, method, body)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def error_of(proc):
+    return json.loads(proc.stderr[proc.stderr.index("{"):])
+
+
+def test_list_services(server):
+    proc = buf_curl(server, None, None, "--list-services")
+    assert proc.returncode == 0, proc.stderr
+    services = proc.stdout.split()
+    for name in ("cadp.v1.EnvironmentService", "cadp.v1.PolicyService", "cadp.v1.TrainingService"):
+        assert name in services
+
+
+def test_health_check_through_reflection(server):
+    assert call(server, "grpc.health.v1.Health/Check", {}) == {"status": "SERVING"}
+
+
+def test_create_reset_step_with_json_values(server):
+    created = call(server, "cadp.v1.EnvironmentService/CreateEnvironments",
+                   {"scenario": "matrix/penalty", "count": 2, "seed": 1})
+    assert len(created["envIds"]) == 2
+    assert created["spec"]["nAgents"] == 2 and created["spec"]["nActions"] == 3
+    env = created["envIds"][0]
+
+    missing = buf_curl(server, "cadp.v1.EnvironmentService/CreateEnvironments",
+                       {"scenario": "matrix/nope"})
+    assert missing.returncode == 5 << 3  # buf curl exits with the gRPC code shifted by 3
+    assert error_of(missing)["code"] == "not_found"
+
+    reset = call(server, "cadp.v1.EnvironmentService/ResetEnvironments",
+                 {"envIds": [env], "encoding": "TENSOR_ENCODING_VALUES"})
+    assert reset["batch"]["observations"]["floatValues"]["values"] == [1, 1]
+    assert reset["batch"]["availActions"]["int32Values"]["values"] == [1] * 6
+
+    bad = buf_curl(server, "cadp.v1.EnvironmentService/StepEnvironments",
+                   {"envIds": [env], "actions": [0]})
+    assert bad.returncode == 3 << 3
+    assert error_of(bad)["code"] == "invalid_argument"
+    assert "expected 2 actions" in error_of(bad)["message"]
+
+    good = call(server, "cadp.v1.EnvironmentService/StepEnvironments",
+                {"envIds": [env], "actions": [0, 1], "encoding": "TENSOR_ENCODING_VALUES"})
+    assert good["batch"]["rewards"] == [0]
+    assert good["batch"]["terminated"] == [True]
+    stats = call(server, "cadp.v1.EnvironmentService/GetEnvironmentStats", {"envIds": [env]})
+    assert stats["total"]["episodes"] == "1"  # int64 is a JSON string
+    call(server, "cadp.v1.EnvironmentService/CloseEnvironments", {"envIds": created["envIds"]})
+
+
+def test_bytes_encoding_is_base64_in_json(server):
+    created = call(server, "cadp.v1.EnvironmentService/CreateEnvironments",
+                   {"scenario": "matrix/climbing"})
+    reset = call(server, "cadp.v1.EnvironmentService/ResetEnvironments",
+                 {"envIds": created["envIds"]})
+    import base64
+    import struct
+    data = base64.b64decode(reset["batch"]["observations"]["data"])
+    assert struct.unpack("<2f", data) == (1.0, 1.0)
