@@ -517,6 +517,7 @@ void CombatEnv::ResolveOverlaps(int passes) {
           d = 1;
         }
         const float overlap = rr - d;
+        if (overlap < 0.01f * rr) continue;  // touching is fine
         const float wa = a.stats->speed > 0 ? 1.0f : 0.0f, wb = b.stats->speed > 0 ? 1.0f : 0.0f;
         if (wa + wb == 0) continue;
         const float ux = dx / d, uy = dy / d;
@@ -902,6 +903,7 @@ float CombatEnv::ComputeReward(int game_end) {
 }
 
 StepResult CombatEnv::DoStep(absl::Span<const int32_t> actions) {
+  UpdateAlive();  // units edited to zero health (tests) die before anything happens
   for (Unit& u : units_) {
     u.prev_health = u.health;
     u.prev_shield = u.shield;
@@ -929,7 +931,7 @@ StepResult CombatEnv::DoStep(absl::Span<const int32_t> actions) {
     }
   }
   for (int t = 0; t < kTicksPerStep; ++t) Tick();
-  ResolveOverlaps(4);
+  ResolveOverlaps(8);
   const int end = GameEnd();
   StepResult r;
   r.reward = ComputeReward(end);

@@ -3,7 +3,9 @@
 // pathing), determinism and frames.
 #include <cmath>
 #include <map>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "core/envs/combat/combat_env.h"
 #include "core/envs/combat/scenarios.h"
@@ -21,6 +23,10 @@ std::unique_ptr<CombatEnv> Make(const std::string& name,
   auto env = MakeCombatEnv(**scenario, EnvironmentOptions(std::move(options)), seed);
   EXPECT_TRUE(env.ok()) << env.status();
   return env.ok() ? std::move(env).value() : nullptr;
+}
+
+EnvironmentOptions Options(std::map<std::string, std::string> values) {
+  return EnvironmentOptions(std::move(values));
 }
 
 struct Sizes {
@@ -102,6 +108,492 @@ TEST(CombatSizesTest, MaxRewardMatchesSmac) {
     env->Reset();
     EXPECT_FLOAT_EQ(env->max_reward(), max_reward) << name;
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Mechanics on a purpose-built flat map: one allied unit type against one enemy type.
+
+CombatScenario Duel(UnitType ally, int n_ally, UnitType enemy, int n_enemy) {
+  CombatScenario s;
+  s.name = "duel";
+  s.episode_limit = 100;
+  s.ally_race = Stats(ally).race;
+  s.enemy_race = Stats(enemy).race;
+  s.groups = {{true, ally, n_ally, 4, 4}, {false, enemy, n_enemy, 28, 28}};
+  s.enemy_order = EnemyOrder::kNone;
+  s.ground.Set(0, kMapSize, 0, kMapSize, true);
+  s.cliff = s.ground;
+  return s;
+}
+
+class MechanicsTest : public ::testing::Test {
+ protected:
+  void Build(UnitType ally, int n_ally, UnitType enemy, int n_enemy) {
+    scenario_ = Duel(ally, n_ally, enemy, n_enemy);
+    auto env = MakeCombatEnv(scenario_, EnvironmentOptions(), 1);
+    ASSERT_TRUE(env.ok()) << env.status();
+    env_ = std::move(env).value();
+    env_->Reset();
+  }
+  Unit& U(int i) { return env_->mutable_units()[i]; }
+  void Place(int i, float x, float y) {
+    U(i).x = x;
+    U(i).y = y;
+  }
+  // Steps with `actions`; returns the result.
+  StepResult Step(std::vector<int32_t> actions) {
+    auto r = env_->Step(actions);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : StepResult();
+  }
+
+  CombatScenario scenario_;
+  std::unique_ptr<CombatEnv> env_;
+};
+
+TEST_F(MechanicsTest, ShieldsAbsorbFirstThenArmorPerHitWithBonus) {
+  Build(UnitType::kMarauder, 1, UnitType::kStalker, 1);
+  Place(0, 10, 10);
+  Place(1, 15, 10);  // within the marauder's range 6 + radii
+  U(1).shield = 5;
+  U(1).since_damage = 0;  // no shield regeneration during the test
+  Step({kFirstTargetAction});
+  // 10 + 10 (armored) = 20: 5 absorbed by the shield, 15 - 1 armor = 14 from HP; one shot in 0.5 s.
+  EXPECT_FLOAT_EQ(U(1).shield, 0);
+  EXPECT_FLOAT_EQ(U(1).health, 80 - 14);
+}
+
+TEST_F(MechanicsTest, ZealotHitsTwiceAndArmorAppliesToEachHit) {
+  Build(UnitType::kZealot, 1, UnitType::kStalker, 1);
+  Place(0, 10, 10);
+  Place(1, 11.2f, 10);  // edge distance 0.075 < melee range 0.1
+  U(1).shield = 0;
+  U(1).since_damage = 0;
+  Step({kFirstTargetAction});
+  EXPECT_FLOAT_EQ(U(1).health, 80 - 2 * (8 - 1));
+}
+
+TEST_F(MechanicsTest, WeaponRangeIsEdgeToEdgeAndAttackOrdersChase) {
+  Build(UnitType::kMarine, 1, UnitType::kZealot, 1);
+  const float reach = 5 + 0.375f + 0.5f;  // range + both radii
+  Place(0, 10, 10);
+  Place(1, 10 + reach - 0.05f, 10);
+  env_->TickForTest();  // no order yet: nothing happens
+  EXPECT_FLOAT_EQ(U(1).shield, 50);
+  U(0).target = 1;
+  env_->TickForTest();
+  EXPECT_LT(U(1).shield, 50) << "in range: fires at once";
+  EXPECT_FLOAT_EQ(U(0).x, 10) << "does not move while in range";
+
+  Build(UnitType::kMarine, 1, UnitType::kZealot, 1);
+  Place(0, 10, 10);
+  Place(1, 10 + reach + 0.5f, 10);
+  U(0).target = 1;
+  env_->TickForTest();
+  EXPECT_FLOAT_EQ(U(1).shield, 50) << "out of range: no shot";
+  EXPECT_NEAR(U(0).x, 10 + 2.25f / 16, 1e-5) << "walks toward the target at its speed";
+  for (int t = 0; t < 8; ++t) env_->TickForTest();
+  EXPECT_LT(U(1).shield, 50) << "caught up and fired";
+}
+
+TEST_F(MechanicsTest, CooldownSpacesShotsBySc2Timing) {
+  Build(UnitType::kMarine, 1, UnitType::kSpineCrawler, 1);
+  Place(0, 10, 10);
+  Place(1, 15, 10);
+  // The marine's shots show in the crawler's HP (armor 2: 4 per shot).
+  std::vector<int> shot_ticks;
+  float hp = U(1).health;
+  for (int t = 0; t < 16 * 6; ++t) {
+    U(0).target = 1;
+    U(0).health = 45;  // keep the marine alive
+    env_->TickForTest();
+    if (U(1).health < hp - 1e-3f) shot_ticks.push_back(t);
+    hp = U(1).health;
+  }
+  ASSERT_GE(shot_ticks.size(), 5u);
+  for (size_t i = 1; i < shot_ticks.size(); ++i) {
+    const int gap = shot_ticks[i] - shot_ticks[i - 1];
+    // 0.861 s plus SC2's random delay in [-1/16, 2/16) s: 13 to 16 ticks.
+    EXPECT_GE(gap, 13);
+    EXPECT_LE(gap, 16);
+  }
+}
+
+TEST_F(MechanicsTest, BanelingExplodesOnContactAndDies) {
+  Build(UnitType::kBaneling, 1, UnitType::kZergling, 3);
+  Place(0, 10, 10);
+  Place(1, 10.8f, 10);     // in contact range (edge 0.05 <= 0.25)
+  Place(2, 10.8f, 11.6f);  // 1.78 from the baneling: within 2.2 + 0.375
+  Place(3, 13.5f, 10);     // 3.5 away: outside the splash
+  U(0).target = 1;
+  env_->TickForTest();
+  EXPECT_FALSE(U(0).alive) << "the baneling dies in its explosion";
+  EXPECT_FALSE(U(1).alive) << "16 + 19 (light) = 35 kills a zergling";
+  EXPECT_FALSE(U(2).alive);
+  EXPECT_TRUE(U(3).alive);
+  EXPECT_FLOAT_EQ(U(3).health, 35);
+}
+
+TEST_F(MechanicsTest, ColossusBeamHitsAcrossTheShotLine) {
+  Build(UnitType::kColossus, 1, UnitType::kZealot, 3);
+  Place(0, 10, 10);
+  Place(1, 17, 10);     // target: centre distance 7 (<= 7 + 1 + 0.5)
+  Place(2, 17, 11.2f);  // beside the target, across the shot line: hit
+  Place(3, 18.4f, 10);  // behind the target, along the shot line: missed
+  U(0).target = 1;
+  env_->TickForTest();
+  // 2 hits of 10 (zealots are light: +5 each) = 30 into 50 shields.
+  EXPECT_FLOAT_EQ(U(1).shield, 50 - 30);
+  EXPECT_FLOAT_EQ(U(2).shield, 50 - 30);
+  EXPECT_FLOAT_EQ(U(3).shield, 50);
+}
+
+TEST_F(MechanicsTest, MedivacHealsWithEnergy) {
+  Build(UnitType::kMedivac, 1, UnitType::kMarine, 1);
+  // Put a damaged friendly marine in slot... the duel has one ally, so heal the medivac's target
+  // through a second duel with two allies.
+  scenario_ = Duel(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  scenario_.groups = {{true, UnitType::kMedivac, 1, 4, 4},
+                      {true, UnitType::kMarine, 1, 6, 4},
+                      {false, UnitType::kMarine, 1, 28, 28}};
+  auto env = MakeCombatEnv(scenario_, EnvironmentOptions(), 1);
+  ASSERT_TRUE(env.ok());
+  env_ = std::move(env).value();
+  env_->Reset();
+  ASSERT_EQ(U(0).type, UnitType::kMarine);  // SMAC order: marine before medivac
+  ASSERT_EQ(U(1).type, UnitType::kMedivac);
+  Place(0, 10, 10);
+  Place(1, 12, 10);
+  U(0).health = 20;
+  const float energy = U(1).energy;
+  Step({kStop, kFirstTargetAction + 0});
+  Step({kStop, kFirstTargetAction + 0});  // 1 game-second of healing
+  EXPECT_NEAR(U(0).health, 20 + 9, 1e-3);
+  EXPECT_NEAR(U(1).energy, energy - 3 + 0.5625f, 1e-3) << "3 HP per energy, 0.5625/s regen";
+}
+
+TEST_F(MechanicsTest, ShieldsRegenerateAfterTenSecondsAndZergRegenerates) {
+  Build(UnitType::kStalker, 1, UnitType::kZergling, 1);
+  U(0).shield = 40;
+  U(0).since_damage = 0;
+  U(1).health = 20;
+  for (int t = 0; t < 16 * 9; ++t) env_->TickForTest();
+  EXPECT_FLOAT_EQ(U(0).shield, 40) << "no regeneration within the 10 s delay";
+  EXPECT_NEAR(U(1).health, 20 + 0.2734f * 9, 1e-3);
+  for (int t = 0; t < 16 * 2; ++t) env_->TickForTest();
+  EXPECT_NEAR(U(0).shield, 40 + 2 * 1.0f, 0.2f) << "2 per second after the delay";
+}
+
+TEST(CombatTest, UnitsDoNotOverlapAfterASteps) {
+  for (const char* name : {"27m_vs_30m", "corridor", "bane_vs_bane", "3s5z_vs_3s6z"}) {
+    SCOPED_TRACE(name);
+    auto env = Make(name);
+    env->Reset();
+    Rng rng(4);
+    for (int step = 0; step < 60 && !env->needs_reset(); ++step) {
+      std::vector<uint8_t> avail = env->AvailActions();
+      std::vector<int32_t> actions(env->n_agents());
+      const int n_actions = env->spec().n_actions;
+      for (int i = 0; i < env->n_agents(); ++i) {
+        // Attack when possible, else walk east: crowds form.
+        actions[i] = avail[i * n_actions] ? kNoOp : kStop;
+        for (int a = kFirstTargetAction; a < n_actions; ++a) {
+          if (avail[i * n_actions + a]) actions[i] = a;
+        }
+        if (actions[i] == kStop && avail[i * n_actions + kMoveEast]) actions[i] = kMoveEast;
+      }
+      ASSERT_TRUE(env->Step(actions).ok());
+      float worst = 0;
+      auto units = env->units();
+      for (size_t i = 0; i < units.size(); ++i) {
+        for (size_t j = i + 1; j < units.size(); ++j) {
+          const Unit &a = units[i], &b = units[j];
+          if (!a.alive || !b.alive || a.stats->air != b.stats->air) continue;
+          if (a.stats->cliff_walker != b.stats->cliff_walker) continue;
+          const float rr = a.stats->radius + b.stats->radius;
+          worst = std::max(worst, (rr - std::hypot(a.x - b.x, a.y - b.y)) / rr);
+        }
+      }
+      EXPECT_LT(worst, 0.15f) << "step " << step;
+      for (size_t i = 0; i < units.size(); ++i) {
+        if (units[i].alive) {
+          EXPECT_TRUE(env->PathableFor(i, units[i].x, units[i].y))
+              << "unit " << i << " at " << units[i].x << "," << units[i].y;
+        }
+      }
+    }
+  }
+}
+
+TEST(CombatTest, MoveMaskFollowsThePathingGrid) {
+  auto env = Make("corridor");
+  env->Reset();
+  Unit& z = env->mutable_units()[0];
+  z.x = 2.5f;  // room's west wall is at x = 2
+  z.y = 5.5f;
+  std::vector<uint8_t> avail = env->AvailActions();
+  EXPECT_EQ(avail[kMoveWest], 0);
+  EXPECT_EQ(avail[kMoveEast], 1);
+  EXPECT_EQ(avail[kMoveNorth], 1);
+  std::vector<float> obs = env->Observations();
+  EXPECT_EQ(obs[3], 0.0f) << "move feature west copies the mask";
+  EXPECT_EQ(obs[2], 1.0f);
+}
+
+TEST(CombatTest, ZerglingsFindTheirWayAroundTheRavineRidge) {
+  // 2c_vs_64zg: the zerglings spawn south of an unpathable ridge and must walk around it.
+  auto env = Make("2c_vs_64zg");
+  env->Reset();
+  float start = 0;
+  for (int i = 0; i < 2; ++i) start += env->units()[i].health + env->units()[i].shield;
+  for (int step = 0; step < 40 && !env->needs_reset(); ++step) {
+    ASSERT_TRUE(env->Step({kStop, kStop}).ok());
+  }
+  float now = 0;
+  for (int i = 0; i < 2; ++i) now += env->units()[i].health + env->units()[i].shield;
+  EXPECT_LT(now, start) << "the zerglings reached the colossi";
+}
+
+TEST(CombatTest, CorridorZerglingsReachTheZealots) {
+  auto env = Make("corridor");
+  env->Reset();
+  int steps = 0;
+  while (!env->needs_reset() && steps < 200) {
+    std::vector<int32_t> actions(6);
+    for (int i = 0; i < 6; ++i) actions[i] = env->units()[i].alive ? kStop : kNoOp;
+    ASSERT_TRUE(env->Step(actions).ok());
+    ++steps;
+  }
+  EXPECT_TRUE(env->needs_reset()) << "standing zealots are overrun";
+}
+
+// ---------------------------------------------------------------------------------------------
+// Layout, options, reward, frames.
+
+TEST(CombatLayoutTest, ObservationAndStateFollowSmacV1) {
+  auto env = Make("3m");
+  env->Reset();
+  auto u = env->mutable_units();
+  // Agent 0 at (10, 16); enemy 0 at (14, 19): distance 5 (visible, attackable); others far.
+  u[0].x = 10, u[0].y = 16;
+  u[1].x = 2, u[1].y = 10;
+  u[2].x = 10, u[2].y = 20;
+  u[2].health = 22.5f;
+  u[3].x = 14, u[3].y = 19;
+  u[4].x = 30, u[4].y = 10;
+  u[5].x = 30, u[5].y = 22;
+  std::vector<float> obs = env->Observations();
+  const EnvironmentSpec& s = env->spec();
+  ASSERT_EQ(s.obs_feature_names[4], "enemy_0/attackable");
+  EXPECT_EQ(obs[4], 1.0f);
+  EXPECT_FLOAT_EQ(obs[5], 5.0f / 9);
+  EXPECT_FLOAT_EQ(obs[6], 4.0f / 9);
+  EXPECT_FLOAT_EQ(obs[7], 3.0f / 9);
+  EXPECT_FLOAT_EQ(obs[8], 1.0f);
+  EXPECT_EQ(obs[9], 0.0f) << "enemy 1 out of sight";
+  // Allies: agent 1 (out of sight, 10 away), agent 2 (4 away, half health).
+  ASSERT_EQ(s.obs_feature_names[19], "ally_0/visible");
+  EXPECT_EQ(obs[19], 0.0f);
+  EXPECT_EQ(obs[24], 1.0f);
+  EXPECT_FLOAT_EQ(obs[25], 4.0f / 9);
+  EXPECT_FLOAT_EQ(obs[28], 0.5f);
+  EXPECT_EQ(s.obs_feature_names[29], "own/health");
+  EXPECT_FLOAT_EQ(obs[29], 1.0f);
+  std::vector<float> state = env->State();
+  EXPECT_EQ(s.state_feature_names[2], "ally_0/x");
+  EXPECT_FLOAT_EQ(state[2], (10 - 16) / 32.0f);
+  EXPECT_FLOAT_EQ(state[3], 0.0f);
+  EXPECT_EQ(s.state_feature_names[12], "enemy_0/health");
+  EXPECT_FLOAT_EQ(state[13], (14 - 16) / 32.0f);
+  EXPECT_EQ(s.unit_dim, 4);
+}
+
+TEST(CombatLayoutTest, StalkersAndZealotsUseSmacsEnemyTypeTable) {
+  auto env = Make("2s3z");
+  const EnvironmentSpec& s = env->spec();
+  EXPECT_EQ(s.obs_feature_names[4 + 6], "enemy_0/type_zealot");  // SMAC's enemy order
+  EXPECT_EQ(s.state_feature_names[5], "ally_0/type_stalker");
+  env->Reset();
+  EXPECT_EQ(env->units()[0].type, UnitType::kStalker) << "agents sorted by type";
+  EXPECT_EQ(env->units()[2].type, UnitType::kZealot);
+}
+
+TEST(CombatOptionsTest, SightZeroHidesEveryOtherUnit) {
+  auto env = Make("5m_vs_6m", {{"sight_range", "0"}});
+  env->Reset();
+  auto u = env->mutable_units();
+  u[5].x = u[0].x + 1;  // an enemy right beside agent 0
+  u[5].y = u[0].y;
+  std::vector<float> obs = env->Observations();
+  const int obs_size = env->spec().obs_size;
+  for (int f = 4; f < obs_size - 1; ++f) EXPECT_EQ(obs[f], 0.0f) << f;
+  EXPECT_EQ(obs[obs_size - 1], 1.0f) << "own health";
+}
+
+TEST(CombatOptionsTest, OptionalFeaturesChangeTheSizes) {
+  auto base = Make("5m_vs_6m");
+  auto more = Make("5m_vs_6m", {{"obs_last_action", "true"},
+                                {"obs_own_pos", "true"},
+                                {"obs_timestep_number", "1"},
+                                {"state_last_action", "false"},
+                                {"state_timestep_number", "true"},
+                                {"episode_limit", "99"}});
+  ASSERT_NE(more, nullptr);
+  EXPECT_EQ(more->spec().obs_size, 55 + 4 * 12 + 2 + 1);
+  EXPECT_EQ(more->spec().state_size, 98 - 5 * 12 + 1);
+  EXPECT_EQ(more->spec().episode_limit, 99);
+  more->Reset();
+  ASSERT_TRUE(more->Step({1, 1, 1, 1, 1}).ok());
+  std::vector<float> obs = more->Observations();
+  const auto& names = more->spec().obs_feature_names;
+  for (size_t f = 0; f < names.size(); ++f) {
+    if (names[f] == "ally_0/last_action_stop") {
+      EXPECT_EQ(obs[f], 1.0f);
+    }
+    if (names[f] == "own/timestep") {
+      EXPECT_FLOAT_EQ(obs[f], 1.0f / 99);
+    }
+  }
+}
+
+TEST(CombatOptionsTest, BadValuesNameTheOptionAndTheAcceptedValues) {
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"sight_range", "-1"},    {"shoot_range", "far"},     {"episode_limit", "0"},
+      {"reward_sparse", "yes"}, {"reward_scale_rate", "0"}, {"obs_last_action", "2"},
+  };
+  for (const auto& [key, value] : bad) {
+    auto env = MakeEnvironment("combat/3m", Options({{key, value}}), 1);
+    ASSERT_FALSE(env.ok()) << key;
+    EXPECT_EQ(env.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(env.status().message().find(key), std::string::npos) << env.status();
+    EXPECT_NE(env.status().message().find("accepted"), std::string::npos) << env.status();
+  }
+  auto unknown = MakeEnvironment("combat/3m", Options({{"n_units", "4"}}), 1);
+  EXPECT_EQ(unknown.status().code(), absl::StatusCode::kInvalidArgument);
+  auto start =
+      MakeEnvironment("combat/protoss_5_vs_5", Options({{"start_positions", "random"}}), 1);
+  EXPECT_EQ(start.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(start.status().message().find("surrounded"), std::string::npos);
+}
+
+TEST(CombatRewardTest, KillsDamageAndWinAreScaledAsSmac) {
+  auto env = Make("3m");
+  env->Reset();
+  auto u = env->mutable_units();
+  // Enemy 0 beside agent 0 with 1 HP; the other enemies already dead.
+  u[3].x = u[0].x + 1;
+  u[3].y = u[0].y;
+  u[3].health = 1;
+  for (int k : {4, 5}) {
+    u[k].health = 0;
+    u[k].alive = false;
+    u[k].death_counted = true;
+  }
+  auto r = env->Step({kFirstTargetAction, kStop, kStop});
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->terminated);
+  EXPECT_TRUE(r->info.battle_won);
+  EXPECT_EQ(r->info.dead_enemies, 3);
+  EXPECT_NEAR(r->reward, (1 + 10 + 200) / (365.0f / 20), 1e-4);
+}
+
+TEST(CombatRewardTest, MedivacLeftAloneLoses) {
+  auto env = Make("MMM");
+  env->Reset();
+  auto u = env->mutable_units();
+  for (int k = 10; k < 20; ++k) {
+    if (u[k].type == UnitType::kMedivac) continue;
+    u[k].health = 0;
+  }
+  auto r = env->Step(std::vector<int32_t>(10, kStop));
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->info.battle_won) << "SMAC's MMM rule: an enemy with only a medivac has lost";
+}
+
+TEST(CombatFrameTest, FrameHoldsEveryUnitWithItsTarget) {
+  auto env = Make("3m");
+  env->Reset();
+  auto u = env->mutable_units();
+  u[3].x = u[0].x + 4;
+  u[3].y = u[0].y;
+  ASSERT_TRUE(env->Step({kFirstTargetAction, kStop, kStop}).ok());
+  std::optional<Frame> frame = env->CurrentFrame();
+  ASSERT_TRUE(frame.has_value());
+  ASSERT_EQ(frame->units.size(), 6u);
+  EXPECT_EQ(frame->episode_step, 1);
+  EXPECT_EQ(frame->units[0].team, 0);
+  EXPECT_EQ(frame->units[3].team, 1);
+  EXPECT_EQ(frame->units[0].unit_type, "marine");
+  EXPECT_EQ(frame->units[0].target, 3);
+  EXPECT_FLOAT_EQ(frame->units[0].health_max, 45);
+  EXPECT_FLOAT_EQ(frame->map_width, 32);
+}
+
+TEST(CombatGeneratedTest, TeamsAreDrawnFromTheRaceAndEnemiesCopyThem) {
+  auto env = Make("terran_10_vs_11", {}, 3);
+  int medivacs = 0;
+  for (int episode = 0; episode < 30; ++episode) {
+    env->Reset();
+    auto u = env->units();
+    int team_medivacs = 0;
+    std::map<UnitType, int> allies, enemies;
+    for (int i = 0; i < 10; ++i) {
+      allies[u[i].type]++;
+      team_medivacs += u[i].type == UnitType::kMedivac;
+      EXPECT_TRUE(u[i].type == UnitType::kMarine || u[i].type == UnitType::kMarauder ||
+                  u[i].type == UnitType::kMedivac);
+    }
+    for (int k = 0; k < 11; ++k) enemies[u[10 + k].type]++;
+    EXPECT_LT(team_medivacs, 10);
+    medivacs += team_medivacs;
+    int copied = 0;  // every allied type count is matched by the enemy
+    for (auto [t, n] : allies) copied += std::min(n, enemies[t]);
+    EXPECT_EQ(copied, 10);
+  }
+  EXPECT_GT(medivacs, 0);
+}
+
+TEST(CombatGeneratedTest, ReflectStartsMirrorTheTeams) {
+  auto env = Make("protoss_5_vs_5", {{"start_positions", "reflect"}}, 2);
+  env->Reset();
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_LT(env->units()[i].x, 16.5f);
+    EXPECT_GT(env->units()[5 + i].x, 15.5f);
+  }
+  auto surrounded = Make("zerg_5_vs_5", {{"start_positions", "surrounded"}}, 2);
+  surrounded->Reset();
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(surrounded->units()[i].x, 16, 2.0f);
+    EXPECT_NEAR(surrounded->units()[i].y, 16, 2.0f);
+  }
+}
+
+TEST(CombatGeneratedTest, SizesFollowTheUnitOptions) {
+  auto env = Make("protoss_5_vs_5", {{"n_units", "3"}, {"n_enemies", "4"}});
+  ASSERT_NE(env, nullptr);
+  EXPECT_EQ(env->spec().n_agents, 3);
+  EXPECT_EQ(env->spec().n_actions, 10);
+  EXPECT_EQ(env->spec().obs_size, 4 + 4 * 9 + 2 * 9 + 7);
+  // SMACv2 per-unit ranges: a zealot's mask range is 2, a stalker's 6.
+  env->Reset();
+  for (const Unit& u : env->units()) {
+    if (u.type == UnitType::kZealot) {
+      EXPECT_FLOAT_EQ(u.shoot, 2);
+    }
+    if (u.type == UnitType::kStalker) {
+      EXPECT_FLOAT_EQ(u.shoot, 6);
+      EXPECT_FLOAT_EQ(u.sight, 10);
+    }
+  }
+}
+
+TEST(CombatTest, SeedsGiveDifferentButReproducibleEpisodes) {
+  auto a = Make("protoss_5_vs_5", {}, 1), b = Make("protoss_5_vs_5", {}, 2);
+  a->Reset();
+  b->Reset();
+  EXPECT_NE(a->State(), b->State());
+  a->Reset(2);
+  EXPECT_EQ(a->State(), b->State());
 }
 
 }  // namespace

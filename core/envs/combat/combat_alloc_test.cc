@@ -1,0 +1,67 @@
+// The hot path does not allocate: Step() and the Write* methods on preallocated buffers, resets
+// included, for fixed and generated scenarios (a separate binary, since it replaces operator new).
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "core/envs/registry.h"
+#include "core/util/rng.h"
+#include "gtest/gtest.h"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}  // namespace
+
+void* operator new(std::size_t size) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+namespace cadp {
+namespace {
+
+TEST(CombatAllocTest, StepAndWritesDoNotAllocate) {
+  for (const char* name : {"combat/5m_vs_6m", "combat/corridor", "combat/MMM2", "combat/2c_vs_64zg",
+                           "combat/protoss_10_vs_11", "combat/terran_5_vs_5"}) {
+    SCOPED_TRACE(name);
+    auto made = MakeEnvironment(name, EnvironmentOptions(), 1);
+    ASSERT_TRUE(made.ok());
+    Environment& env = **made;
+    const EnvironmentSpec& s = env.spec();
+    std::vector<float> obs(static_cast<size_t>(s.n_agents) * s.obs_size), state(s.state_size);
+    std::vector<uint8_t> avail(static_cast<size_t>(s.n_agents) * s.n_actions);
+    std::vector<int32_t> actions(s.n_agents);
+    Rng rng(3);
+    env.Reset();
+    env.WriteAvailActions(absl::MakeSpan(avail));
+    const long before = g_allocations.load();
+    for (int step = 0; step < 400; ++step) {
+      for (int i = 0; i < s.n_agents; ++i) {
+        int n = 0;
+        for (int a = 0; a < s.n_actions; ++a) n += avail[i * s.n_actions + a];
+        int pick = static_cast<int>(rng.UniformInt(n));
+        for (int a = 0; a < s.n_actions; ++a) {
+          if (avail[i * s.n_actions + a] && pick-- == 0) {
+            actions[i] = a;
+            break;
+          }
+        }
+      }
+      auto r = env.Step(actions);
+      ASSERT_TRUE(r.ok());
+      if (r->terminated || r->truncated) env.Reset();
+      env.WriteObservations(absl::MakeSpan(obs));
+      env.WriteState(absl::MakeSpan(state));
+      env.WriteAvailActions(absl::MakeSpan(avail));
+    }
+    EXPECT_EQ(g_allocations.load() - before, 0);
+  }
+}
+
+}  // namespace
+}  // namespace cadp
