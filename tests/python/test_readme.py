@@ -1,0 +1,58 @@
+"""Every runnable command of README.md, against a fresh server: the README is the user's door.
+
+Blocks preceded by `<!-- readme-test: python -->` run under /usr/bin/python3, blocks preceded by
+`<!-- readme-test: sh -->` under bash -e; 127.0.0.1:50051 becomes the test server's address.
+The set-up and test commands are what CI itself runs; the container commands need a Docker
+engine (see test_docker.py)."""
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, CADPCTL
+
+README = open(os.path.join(ROOT, "README.md")).read()
+BLOCKS = re.findall(r"<!-- readme-test: (\w+) -->\n```\w*\n(.*?)```", README, re.S)
+
+
+def test_readme_has_runnable_blocks():
+    kinds = [kind for kind, _ in BLOCKS]
+    assert kinds.count("python") >= 1 and kinds.count("sh") >= 2
+
+
+@pytest.mark.parametrize("kind,code", BLOCKS, ids=["%s-%d" % (k, i) for i, (k, _) in
+                                                  enumerate(BLOCKS)])
+def test_readme_block_runs(fresh_server, kind, code):
+    server = fresh_server()
+    code = code.replace("127.0.0.1:50051", server.address)
+    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "clients", "python"))
+    if kind == "python":
+        cmd = [sys.executable, "-c", code]
+    else:
+        cmd = ["bash", "-e", "-o", "pipefail", "-c", code]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, "%s\n--- stdout\n%s\n--- stderr\n%s" % (code, proc.stdout,
+                                                                        proc.stderr)
+    if kind == "python":
+        assert "SERVING" in proc.stdout and "[  10. -100.   10.    2.]" in proc.stdout
+
+
+def test_scripts_serve_starts_a_server_that_answers_health(tmp_path):
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([os.path.join(ROOT, "scripts", "serve"), "--address=127.0.0.1:%d" % port,
+                             "--data_dir=%s" % tmp_path], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert "listening on 127.0.0.1:%d" % port in line
+        health = subprocess.run([CADPCTL, "health", "--address", "127.0.0.1:%d" % port],
+                                capture_output=True, text=True, timeout=30)
+        assert health.returncode == 0 and health.stdout.strip() == "SERVING"
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=15) == 0
