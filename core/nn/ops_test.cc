@@ -1,0 +1,299 @@
+// Finite-difference gradient checks (double) for every op, plus forward-value checks.
+#include "core/nn/ops.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/nn/gradcheck.h"
+
+namespace cadp::nn {
+namespace {
+
+using In = std::vector<Var<double>>;
+constexpr double kTol = 1e-7;
+
+// Values in [lo, hi] with |x| >= gap, away from kinks of relu/abs/max.
+MatrixD AwayFromZero(Index rows, Index cols, Rng* rng, double gap = 0.1) {
+  MatrixD m = RandomMatrix(rows, cols, rng);
+  for (Index k = 0; k < m.size(); ++k) {
+    double& x = m.data()[k];
+    x = x < 0 ? x - gap : x + gap;
+  }
+  return m;
+}
+
+#define EXPECT_GRADS_OK(fn, ...)                               \
+  do {                                                         \
+    const GradCheckResult r = CheckGradients(fn, __VA_ARGS__); \
+    EXPECT_GT(r.checked, 0);                                   \
+    EXPECT_LT(r.max_error, kTol) << r.where;                   \
+  } while (false)
+
+TEST(OpsGradTest, MatMulAndMatMulNT) {
+  Rng rng(1);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return MatMul(x[0], x[1]); },
+                  {RandomMatrix(4, 3, &rng), RandomMatrix(3, 5, &rng)});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return MatMulNT(x[0], x[1]); },
+                  {RandomMatrix(4, 3, &rng), RandomMatrix(5, 3, &rng)});
+}
+
+TEST(OpsGradTest, LinearWithAndWithoutBias) {
+  Rng rng(2);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return LinearOp(x[0], x[1], x[2]); },
+                  {RandomMatrix(6, 3, &rng), RandomMatrix(4, 3, &rng), RandomMatrix(1, 4, &rng)});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return LinearOp(x[0], x[1], Var<double>()); },
+                  {RandomMatrix(6, 3, &rng), RandomMatrix(4, 3, &rng)});
+}
+
+TEST(OpsGradTest, BatchMatMul) {
+  Rng rng(3);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return BatchMatMul(x[0], x[1], 3); },
+                  {RandomMatrix(3 * 2, 4, &rng), RandomMatrix(3 * 4, 5, &rng)});
+}
+
+TEST(OpsGradTest, BatchMatMulMatchesBlockProducts) {
+  Rng rng(4);
+  Tape<double> tape;
+  MatrixD a = RandomMatrix(2 * 1, 3, &rng), b = RandomMatrix(2 * 3, 2, &rng);
+  Var<double> c = BatchMatMul(tape.Input(a), tape.Input(b), 2);
+  for (Index g = 0; g < 2; ++g) {
+    MatrixD expect = a.middleRows(g, 1) * b.middleRows(g * 3, 3);
+    EXPECT_LT((c.value().middleRows(g, 1) - expect).cwiseAbs().maxCoeff(), 1e-15);
+  }
+}
+
+TEST(OpsGradTest, BroadcastingArithmetic) {
+  Rng rng(5);
+  const MatrixD a = RandomMatrix(4, 3, &rng);
+  for (const MatrixD& b : {RandomMatrix(4, 3, &rng), RandomMatrix(1, 3, &rng),
+                           RandomMatrix(4, 1, &rng), RandomMatrix(1, 1, &rng)}) {
+    EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Add(x[0], x[1]); }, {a, b});
+    EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Sub(x[0], x[1]); }, {a, b});
+    EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Mul(x[0], x[1]); }, {a, b});
+    EXPECT_GRADS_OK([b](Tape<double>&, const In& x) { return MulConst(x[0], b); }, {a});
+    EXPECT_GRADS_OK([b](Tape<double>&, const In& x) { return MaskedSum(x[0], b); }, {a});
+    EXPECT_GRADS_OK([b](Tape<double>&, const In& x) { return MaskedMean(x[0], b); }, {a});
+  }
+}
+
+TEST(OpsGradTest, SameInputTwice) {
+  Rng rng(6);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Mul(x[0], x[0]); },
+                  {RandomMatrix(3, 3, &rng)});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Add(Tanh(x[0]), Exp(x[0])); },
+                  {RandomMatrix(3, 3, &rng)});
+}
+
+TEST(OpsGradTest, Unary) {
+  Rng rng(7);
+  const MatrixD x = AwayFromZero(5, 4, &rng);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Relu(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Elu(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Tanh(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Sigmoid(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Abs(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Exp(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Square(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Affine(v[0], -1.5, 0.25); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Log(v[0]); },
+                  {RandomMatrix(5, 4, &rng, 0.2, 2.0)});
+}
+
+TEST(OpsGradTest, StopGradientBlocksTheGradient) {
+  Rng rng(8);
+  Parameter<double> p(2, 2, {2, 2});
+  p.value = RandomMatrix(2, 2, &rng);
+  Tape<double> tape;
+  Var<double> x = tape.Param(&p);
+  Var<double> loss = Sum(Add(Square(x), StopGradient(Square(x))));
+  tape.Backward(loss);
+  EXPECT_LT((p.grad - 2 * p.value).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_DOUBLE_EQ(loss.value()(0, 0), 2 * p.value.squaredNorm());
+}
+
+TEST(OpsGradTest, SoftmaxLogSoftmaxLayerNorm) {
+  Rng rng(9);
+  const MatrixD x = RandomMatrix(4, 5, &rng, -3, 3);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Softmax(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return LogSoftmax(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return LayerNormRows(v[0], v[1], v[2], 1e-5); },
+                  {x, RandomMatrix(1, 5, &rng), RandomMatrix(1, 5, &rng)});
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) {
+        return LayerNormRows(v[0], Var<double>(), Var<double>(), 1e-5);
+      },
+      {x});
+  Tape<double> tape;
+  Var<double> s = Softmax(tape.Input(x));
+  for (Index r = 0; r < 4; ++r) EXPECT_NEAR(s.value().row(r).sum(), 1.0, 1e-15);
+  Var<double> ls = LogSoftmax(tape.Input(x));
+  EXPECT_LT((ls.value().array().exp() - s.value().array()).abs().maxCoeff(), 1e-15);
+}
+
+TEST(OpsGradTest, ShapeOps) {
+  Rng rng(10);
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) {
+        return ConcatCols<double>({v[0], v[1], v[0]});
+      },
+      {RandomMatrix(3, 2, &rng), RandomMatrix(3, 4, &rng)});
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) {
+        return ConcatRows<double>({v[0], v[1]});
+      },
+      {RandomMatrix(2, 3, &rng), RandomMatrix(4, 3, &rng)});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return SliceCols(v[0], 1, 2); },
+                  {RandomMatrix(3, 4, &rng)});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return SliceRows(v[0], 1, 2); },
+                  {RandomMatrix(4, 3, &rng)});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Reshape(v[0], 6, 2); },
+                  {RandomMatrix(3, 4, &rng)});
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) {
+        return Add(SliceCols(v[0], 0, 2), SliceCols(v[0], 1, 2));  // overlapping slices
+      },
+      {RandomMatrix(3, 4, &rng)});
+}
+
+TEST(OpsGradTest, GatherAndMaskedMax) {
+  Rng rng(11);
+  const MatrixD x = RandomMatrix(4, 3, &rng);
+  const std::vector<int> idx = {2, 0, 1, 1};
+  EXPECT_GRADS_OK([idx](Tape<double>&, const In& v) { return GatherCols(v[0], idx); }, {x});
+  MatrixD avail(4, 3);
+  avail << 1, 0, 1, 0, 1, 0, 1, 1, 1, 0, 0, 1;
+  EXPECT_GRADS_OK([avail](Tape<double>&, const In& v) { return MaskedMaxCols(v[0], avail); }, {x});
+  const std::vector<int> arg = MaskedArgmaxCols(x, avail);
+  for (Index r = 0; r < 4; ++r) {
+    ASSERT_NE(avail(r, arg[r]), 0.0);
+    for (Index c = 0; c < 3; ++c) {
+      if (avail(r, c) != 0) {
+        EXPECT_GE(x(r, arg[r]), x(r, c));
+      }
+    }
+  }
+  // Unavailable columns never win, even when they hold the row maximum.
+  MatrixD big = x;
+  big(0, 1) = 100;
+  EXPECT_NE(MaskedArgmaxCols(big, avail)[0], 1);
+}
+
+TEST(OpsGradTest, Reductions) {
+  Rng rng(12);
+  const MatrixD x = RandomMatrix(3, 4, &rng);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Sum(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return Mean(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return SumCols(v[0]); }, {x});
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return SumRows(v[0]); }, {x});
+  MatrixD mask(3, 1);
+  mask << 1, 0, 1;
+  Tape<double> tape;
+  Var<double> m = MaskedMean(tape.Input(x), mask);
+  EXPECT_NEAR(m.value()(0, 0), (x.row(0).sum() + x.row(2).sum()) / 8.0, 1e-15);
+}
+
+TEST(OpsGradTest, Losses) {
+  Rng rng(13);
+  EXPECT_GRADS_OK([](Tape<double>&, const In& v) { return MseLoss(v[0], v[1]); },
+                  {RandomMatrix(3, 4, &rng), RandomMatrix(3, 4, &rng)});
+  const std::vector<int> target = {1, 0, 3};
+  EXPECT_GRADS_OK([target](Tape<double>&, const In& v) { return CrossEntropyOneHot(v[0], target); },
+                  {RandomMatrix(3, 4, &rng, -2, 2)});
+  // Cross-entropy equals the mean of -log_softmax at the targets.
+  Tape<double> tape;
+  const MatrixD logits = RandomMatrix(3, 4, &rng);
+  Var<double> ce = CrossEntropyOneHot(tape.Input(logits), target);
+  Var<double> ls = LogSoftmax(tape.Input(logits));
+  double expect = 0;
+  for (int r = 0; r < 3; ++r) expect -= ls.value()(r, target[r]) / 3.0;
+  EXPECT_NEAR(ce.value()(0, 0), expect, 1e-15);
+}
+
+TEST(OpsGradTest, GruRecurrence) {
+  Rng rng(14);
+  const Index rows = 3, hidden = 4, steps = 3;
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) { return GruRecurrence(v[0], v[1], v[2], v[3], 3); },
+      {RandomMatrix(steps * rows, 3 * hidden, &rng, -2, 2), RandomMatrix(3 * hidden, hidden, &rng),
+       RandomMatrix(1, 3 * hidden, &rng), RandomMatrix(rows, hidden, &rng)});
+}
+
+TEST(OpsGradTest, AttentionWeightsAndApply) {
+  Rng rng(15);
+  const Index group = 3, groups = 2, heads = 2, dim = 4;
+  const MatrixD q = RandomMatrix(groups * group, heads * dim, &rng, -2, 2);
+  const MatrixD k = RandomMatrix(groups * group, heads * dim, &rng, -2, 2);
+  const MatrixD v = RandomMatrix(groups * group, heads * dim, &rng);
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& x) { return AttentionWeights(x[0], x[1], 3, 2, 0.5); }, {q, k});
+  MatrixD mask(groups * group, 1);
+  mask << 1, 0, 1, 0, 0, 1;
+  EXPECT_GRADS_OK(
+      [mask](Tape<double>&, const In& x) { return AttentionWeights(x[0], x[1], 3, 2, 0.5, &mask); },
+      {q, k});
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& x) { return AttentionApply(Softmax(x[0]), x[1], 3, 2); },
+      {RandomMatrix(groups * heads * group, group, &rng), v});
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& x) {
+        return AttentionApply(AttentionWeights(x[0], x[1], 3, 2, 0.5), x[2], 3, 2);
+      },
+      {q, k, v});
+}
+
+// The checker itself must catch a wrong backward: forward scales by 2, backward claims 3.
+TEST(OpsGradTest, CheckerDetectsAWrongBackward) {
+  Rng rng(18);
+  const GradCheckResult r = CheckGradients(
+      [](Tape<double>& tape, const In& v) {
+        Var<double> y = Scale(v[0], 2.0);
+        tape.node(y.id()).s[0] = 3.0;
+        return y;
+      },
+      {RandomMatrix(2, 2, &rng)});
+  EXPECT_GT(r.max_error, 0.1);
+}
+
+TEST(OpsTest, AttentionWeightsMatchAReferenceLoop) {
+  Rng rng(16);
+  const Index group = 4, groups = 3, heads = 2, dim = 3;
+  const MatrixD q = RandomMatrix(groups * group, heads * dim, &rng, -2, 2);
+  const MatrixD k = RandomMatrix(groups * group, heads * dim, &rng, -2, 2);
+  MatrixD mask = MatrixD::Ones(groups * group, 1);
+  mask(1, 0) = 0;
+  Tape<double> tape;
+  Var<double> c = AttentionWeights(tape.Input(q), tape.Input(k), group, heads, 0.7, &mask);
+  for (Index g = 0; g < groups; ++g) {
+    for (Index h = 0; h < heads; ++h) {
+      for (Index i = 0; i < group; ++i) {
+        std::vector<double> logits(group);
+        double total = 0;
+        for (Index j = 0; j < group; ++j) {
+          double dot = 0;
+          for (Index e = 0; e < dim; ++e)
+            dot += q(g * group + i, h * dim + e) * k(g * group + j, h * dim + e);
+          const bool keep = mask(g * group + j, 0) != 0 || i == j;
+          logits[j] = keep ? std::exp(0.7 * dot) : 0.0;
+          total += logits[j];
+        }
+        for (Index j = 0; j < group; ++j) {
+          EXPECT_NEAR(c.value()((g * heads + h) * group + i, j), logits[j] / total, 1e-14);
+        }
+      }
+    }
+  }
+}
+
+TEST(OpsTest, FloatMatchesDouble) {
+  Rng rng(17);
+  const MatrixD a = RandomMatrix(5, 4, &rng), w = RandomMatrix(3, 4, &rng);
+  Tape<double> td;
+  Tape<float> tf;
+  Var<double> yd = Softmax(Tanh(MatMulNT(td.Input(a), td.Input(w))));
+  Var<float> yf = Softmax(Tanh(MatMulNT(tf.Input(a.cast<float>()), tf.Input(w.cast<float>()))));
+  EXPECT_LT((yf.value().cast<double>() - yd.value()).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+}  // namespace
+}  // namespace cadp::nn
