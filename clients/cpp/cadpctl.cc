@@ -6,6 +6,10 @@
 //   cadpctl env-random NAME --episodes K [--seed S] [--json]
 //                                                random valid actions on a server environment;
 //                                                prints episodes, mean return, win rate
+//   cadpctl env-script NAME POLICY --episodes K [--seed S] [--json]
+//                                                a scripted baseline (random, focus-fire, stop),
+//                                                run in-process: the scripts read true unit
+//                                                positions, which the API does not expose
 #include <cstdio>
 #include <iostream>
 #include <string>
@@ -17,6 +21,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "clients/cpp/client.h"
+#include "core/envs/combat/scripted.h"
 #include "core/util/rng.h"
 #include "google/protobuf/util/json_util.h"
 
@@ -36,7 +41,10 @@ constexpr char kUsage[] =
     "  scenarios [--prefix=P]      list the registered scenarios\n"
     "  env-spec NAME [--json]      one scenario's spec\n"
     "  env-random NAME [--episodes=K] [--seed=S] [--json]\n"
-    "                              random valid play: episodes, mean return, win rate";
+    "                              random valid play: episodes, mean return, win rate\n"
+    "  env-script NAME POLICY [--episodes=K] [--seed=S] [--json]\n"
+    "                              scripted baseline (random, focus-fire, stop), in-process:\n"
+    "                              episodes, win_rate, mean_return, mean_length";
 
 int Fail(const absl::Status& status) {
   std::cerr << "cadpctl: " << absl::StatusCodeToString(status.code()) << ": " << status.message()
@@ -145,6 +153,23 @@ int EnvRandom(Client& client, const std::string& name) {
   return 0;
 }
 
+int EnvScript(const std::string& name, const std::string& policy) {
+  const int episodes = absl::GetFlag(FLAGS_episodes);
+  auto r = combat::PlayScriptedEpisodes(name, EnvironmentOptions(), policy, episodes,
+                                        absl::GetFlag(FLAGS_seed));
+  if (!r.ok()) return Fail(r.status());
+  if (absl::GetFlag(FLAGS_json)) {
+    std::cout << absl::StrFormat(
+        "{\"scenario\": \"%s\", \"policy\": \"%s\", \"episodes\": %d, \"win_rate\": %.6f, "
+        "\"mean_return\": %.6f, \"mean_length\": %.3f}\n",
+        name, policy, r->episodes, r->win_rate, r->mean_return, r->mean_length);
+  } else {
+    std::cout << absl::StrFormat("episodes=%d win_rate=%.4f mean_return=%.4f mean_length=%.2f\n",
+                                 r->episodes, r->win_rate, r->mean_return, r->mean_length);
+  }
+  return 0;
+}
+
 }  // namespace
 }  // namespace cadp
 
@@ -161,6 +186,7 @@ int main(int argc, char** argv) {
   if (command == "scenarios" && args.size() == 2) return cadp::Scenarios(client);
   if (command == "env-spec" && args.size() == 3) return cadp::EnvSpec(client, args[2]);
   if (command == "env-random" && args.size() == 3) return cadp::EnvRandom(client, args[2]);
+  if (command == "env-script" && args.size() == 4) return cadp::EnvScript(args[2], args[3]);
   std::cerr << cadp::kUsage << "\n";
   return 2;
 }

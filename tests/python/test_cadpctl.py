@@ -55,3 +55,13 @@ def test_env_random_plays_episodes(server):
 
 def test_usage_error_exit_code():
     assert cadpctl("frobnicate").returncode == 2
+
+
+def test_env_script_runs_the_baselines_in_process():
+    proc = cadpctl("env-script", "combat/3m", "stop", "--episodes", "5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["episodes"] == 5 and out["policy"] == "stop"
+    assert out["win_rate"] == 0.0  # allied units never auto-attack: standing still loses
+    proc = cadpctl("env-script", "combat/3m", "dance")
+    assert proc.returncode == 1 and "accepted: random, focus-fire, stop" in proc.stderr

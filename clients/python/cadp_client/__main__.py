@@ -3,6 +3,8 @@
   scenarios [--prefix P]          list the registered scenarios with their sizes
   env-spec NAME [--json]          one scenario's spec (sizes, feature and action names, options)
   env-random NAME [--episodes K]  play random valid actions; print episodes, mean return, win rate
+  render NAME --policy random|focus-fire --out battle.gif [--seed S]
+                                  play one recorded episode and write it as an animated GIF
 """
 import argparse
 import json
@@ -62,6 +64,27 @@ def _env_random(client: Client, args) -> int:
     return 0
 
 
+def _render(client: Client, args) -> int:
+    from cadp_client import plot
+    rng = np.random.default_rng(args.seed)
+    with client.create_environments(args.name, seed=args.seed, record_frames=True) as envs:
+        batch, total = envs.reset(), 0.0
+        while not batch.done[0]:
+            if args.policy == "focus-fire":
+                actions = plot.focus_fire_actions(envs.frames()[-1], batch.avail_actions[0],
+                                                  envs.spec.n_agents)
+            else:
+                actions = [int(rng.choice(np.flatnonzero(row))) for row in batch.avail_actions[0]]
+            batch = envs.step([actions])
+            total += float(batch.reward[0])
+        frames = envs.frames()
+    plot.render_episode(frames, args.out, fps=args.fps,
+                        title="%s %s" % (args.name, args.policy))
+    print("wrote %s: %d frames, return %.3f, battle_won %s" % (
+        args.out, len(frames), total, batch.info[0]["battle_won"]))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cadp_client", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -80,6 +103,13 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=_env_random)
+    p = sub.add_parser("render", help="play one recorded episode and write an animated GIF")
+    p.add_argument("name")
+    p.add_argument("--policy", choices=["random", "focus-fire"], default="focus-fire")
+    p.add_argument("--out", default="battle.gif")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fps", type=int, default=4)
+    p.set_defaults(run=_render)
     args = parser.parse_args(argv)
     try:
         with Client(args.address, timeout=args.timeout) as client:

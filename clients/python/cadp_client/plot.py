@@ -1,0 +1,116 @@
+"""Plots with matplotlib (PNG and GIF): watch a recorded battle as in the paper's figures.
+
+>>> frames = envs.frames()                        # an environment created with record_frames
+>>> render_episode(frames, "battle.gif")
+"""
+from typing import List, Optional, Sequence
+
+TEAM_COLORS = ("tab:blue", "tab:red")
+_MARKERS = {"marine": "o", "marauder": "s", "medivac": "P", "stalker": "D", "zealot": "^",
+            "colossus": "X", "hydralisk": "v", "zergling": ".", "baneling": "*",
+            "spine_crawler": "h"}
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def render_episode(frames: Sequence[dict], path: str, fps: int = 4, title: Optional[str] = None,
+                   dpi: int = 80) -> str:
+    """Writes an animated GIF of recorded frames: units (blue allies, red enemies; marker by unit
+    type), health bars (shields on top, in cyan) and attack/heal lines to the current target.
+
+    `frames` are dicts as returned by Environments.frames() (or frame messages converted with
+    cadp_client.client.frame_to_dict). Returns `path`.
+    """
+    if not frames:
+        raise ValueError("no frames to render (create the environments with record_frames=True)")
+    plt = _pyplot()
+    from matplotlib import animation
+
+    xs = [u["x"] for f in frames for u in f["units"]]
+    ys = [u["y"] for f in frames for u in f["units"]]
+    # A square view around everything that moves (at least 10 map units across).
+    span = max(max(xs) - min(xs), max(ys) - min(ys), 8.0) + 4.0
+    cx, cy = (max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2
+    x0, x1 = cx - span / 2, cx + span / 2
+    y0, y1 = cy - span / 2, cy + span / 2
+    fig, ax = plt.subplots(figsize=(6, 6))
+
+    def draw(i):
+        ax.clear()
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        frame = frames[i]
+        units = frame["units"]
+        for u in units:
+            if not u["alive"]:
+                ax.plot(u["x"], u["y"], "x", color="0.6", markersize=6)
+                continue
+            target = u.get("target", -1)
+            if 0 <= target < len(units):
+                t = units[target]
+                ax.plot([u["x"], t["x"]], [u["y"], t["y"]], "-", lw=0.8, alpha=0.6,
+                        color="tab:green" if t["team"] == u["team"] else TEAM_COLORS[u["team"]])
+        for u in units:
+            if not u["alive"]:
+                continue
+            color = TEAM_COLORS[u["team"]]
+            ax.plot(u["x"], u["y"], _MARKERS.get(u["unit_type"], "o"), color=color, markersize=9)
+            bar = 0.9
+            frac = u["health"] / u["health_max"] if u["health_max"] else 0.0
+            ax.plot([u["x"] - bar / 2, u["x"] - bar / 2 + bar * frac], [u["y"] + 0.6] * 2, "-",
+                    color="tab:green", lw=2)
+            if u.get("shield_max"):
+                sfrac = u["shield"] / u["shield_max"]
+                ax.plot([u["x"] - bar / 2, u["x"] - bar / 2 + bar * sfrac], [u["y"] + 0.8] * 2,
+                        "-", color="tab:cyan", lw=2)
+        alive = [sum(1 for u in units if u["alive"] and u["team"] == t) for t in (0, 1)]
+        ax.set_title("%sstep %d   allies %d  enemies %d" % (
+            (title + "   ") if title else "", frame["episode_step"], alive[0], alive[1]))
+        return []
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def focus_fire_actions(frame: dict, avail_actions, n_agents: int) -> List[int]:
+    """The focus-fire script from a recorded frame and the masks: each agent attacks the
+    available target with the lowest health + shield (medivacs heal the most damaged ally in
+    range), else moves toward the nearest living enemy (or stops)."""
+    import numpy as np
+    units = frame["units"]
+    allies = units[:n_agents]
+    enemies = [u for u in units if u["team"] == 1]
+    actions = []
+    for i, mask in enumerate(np.asarray(avail_actions)):
+        choices = np.flatnonzero(mask)
+        if mask[0] and len(choices) == 1:  # dead: only no-op
+            actions.append(0)
+            continue
+        targets = [a for a in choices if a >= 6]
+        if targets:
+            pool = allies if allies[i]["unit_type"] == "medivac" else enemies
+            actions.append(int(min(targets, key=lambda a: (
+                pool[a - 6]["health"] + pool[a - 6]["shield"]) / max(1.0, pool[a - 6]["health_max"]
+                                                                    + pool[a - 6]["shield_max"])
+                if pool is allies else pool[a - 6]["health"] + pool[a - 6]["shield"])))
+            continue
+        me = allies[i]
+        living = [e for e in enemies if e["alive"]]
+        if not living:
+            actions.append(1 if mask[1] else int(choices[0]))
+            continue
+        goal = min(living, key=lambda e: (e["x"] - me["x"]) ** 2 + (e["y"] - me["y"]) ** 2)
+        dx, dy = goal["x"] - me["x"], goal["y"] - me["y"]
+        preference = ([4 if dx > 0 else 5, 2 if dy > 0 else 3] if abs(dx) >= abs(dy)
+                      else [2 if dy > 0 else 3, 4 if dx > 0 else 5])
+        move = next((a for a in preference if mask[a]), None)
+        actions.append(int(move) if move is not None else (1 if mask[1] else int(choices[0])))
+    return actions

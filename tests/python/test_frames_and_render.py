@@ -1,0 +1,66 @@
+"""Recorded frames through GetFrames, and the GIF renderer of cadp_client.plot."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import ROOT
+
+
+def play(envs, rng):
+    batch = envs.reset()
+    steps = 0
+    while not batch.done[0]:
+        batch = envs.step([[int(rng.choice(np.flatnonzero(m))) for m in batch.avail_actions[0]]])
+        steps += 1
+    return steps
+
+
+def test_frames_follow_the_episode(client):
+    rng = np.random.default_rng(1)
+    with client.create_environments("combat/3m", seed=2, record_frames=True) as envs:
+        steps = play(envs, rng)
+        frames = envs.frames()
+        assert len(frames) == steps + 1  # the reset frame, then one per step
+        assert [f["episode_step"] for f in frames] == list(range(steps + 1))
+        first = frames[0]
+        assert len(first["units"]) == 6
+        assert [u["team"] for u in first["units"]] == [0, 0, 0, 1, 1, 1]
+        assert all(u["unit_type"] == "marine" and u["alive"] for u in first["units"])
+        assert all(u["health"] == u["health_max"] == 45 for u in first["units"])
+        last = frames[-1]
+        assert any(not u["alive"] or u["health"] < u["health_max"] for u in last["units"])
+        envs.reset()
+        assert len(envs.frames()) == 1  # a reset starts a new record
+
+
+def test_frames_are_empty_without_recording_or_units(client):
+    with client.create_environments("combat/3m", seed=2) as envs:
+        envs.reset()
+        assert envs.frames() == []
+    with client.create_environments("matrix/penalty", record_frames=True) as envs:
+        envs.reset()
+        assert envs.frames() == []
+
+
+def test_render_episode_writes_a_gif(client, tmp_path):
+    from cadp_client.plot import render_episode
+    from PIL import Image
+    rng = np.random.default_rng(3)
+    with client.create_environments("combat/2s3z", seed=1, record_frames=True) as envs:
+        play(envs, rng)
+        frames = envs.frames()
+    path = render_episode(frames, str(tmp_path / "battle.gif"))
+    with Image.open(path) as im:
+        assert im.format == "GIF" and im.n_frames == len(frames)
+
+
+def test_render_cli_with_focus_fire(server, tmp_path):
+    out = tmp_path / "b.gif"
+    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "clients", "python"))
+    proc = subprocess.run([sys.executable, "-m", "cadp_client", "--address", server.address,
+                           "render", "combat/3m", "--policy", "focus-fire", "--out", str(out),
+                           "--seed", "1"], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_size > 1000 and "frames" in proc.stdout
