@@ -1,4 +1,4 @@
-"""Every runnable command of README.md, against a fresh server: the README is the user's door.
+"""Every runnable command of README.md (and of docs/api.md's walkthroughs), against a fresh server: the README is the user's door.
 
 Blocks preceded by `<!-- readme-test: python -->` run under /usr/bin/python3, blocks preceded by
 `<!-- readme-test: sh -->` under bash -e; 127.0.0.1:50051 becomes the test server's address.
@@ -14,12 +14,14 @@ import pytest
 from conftest import ROOT, CADPCTL
 
 README = open(os.path.join(ROOT, "README.md")).read()
-BLOCKS = re.findall(r"<!-- readme-test: (\w+) -->\n```\w*\n(.*?)```", README, re.S)
+API_DOC = open(os.path.join(ROOT, "docs", "api.md")).read()
+PATTERN = r"<!-- readme-test: (\w+) -->\n```\w*\n(.*?)```"
+BLOCKS = re.findall(PATTERN, README, re.S) + re.findall(PATTERN, API_DOC, re.S)
 
 
 def test_readme_has_runnable_blocks():
     kinds = [kind for kind, _ in BLOCKS]
-    assert kinds.count("python") >= 1 and kinds.count("sh") >= 2
+    assert kinds.count("python") >= 1 and kinds.count("sh") >= 3
 
 
 @pytest.mark.parametrize("kind,code", BLOCKS, ids=["%s-%d" % (k, i) for i, (k, _) in
