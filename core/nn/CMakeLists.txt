@@ -24,3 +24,9 @@ if(CADP_BUILD_TESTS)
             LIBS cadp_nn
             LABELS gradcheck)
 endif()
+
+if(CADP_BUILD_BENCHMARKS)
+  add_executable(bench_nn_throughput ${PROJECT_SOURCE_DIR}/bench/bench_nn_throughput.cc)
+  target_link_libraries(bench_nn_throughput PRIVATE cadp_nn)
+  cadp_warnings(bench_nn_throughput)
+endif()

@@ -1,5 +1,6 @@
 #include "core/nn/ops.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -485,35 +486,54 @@ void GruBackward(Tape<T>& tape, Node<T>& n) {
 }
 
 // ---- Fused: attention ----
-// AttentionWeights: in = {q, k}; i = {group, heads, head_dim}; s[0] = scale; aux[0] = dL scratch.
+// The blocks are tiny (N x N per head, N <= ~30, E ~ 32), so the kernels walk rows with plain
+// loops: dot products over the E contiguous features of a head, and axpy updates that the
+// compiler vectorizes. No per-block Eigen expression overhead.
 
+template <typename T>
+T Dot(const T* a, const T* b, Index n) {
+  using Vec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
+  return Eigen::Map<const Vec>(a, n).dot(Eigen::Map<const Vec>(b, n));
+}
+
+// y[0..n) += alpha * x[0..n).
+template <typename T>
+void Axpy(T alpha, const T* __restrict x, T* __restrict y, Index n) {
+  for (Index e = 0; e < n; ++e) y[e] += alpha * x[e];
+}
+
+// AttentionWeights: in = {q, k}; i = {group, heads, head_dim}; s[0] = scale; aux[0] = dL row.
 template <typename T>
 void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& q = tape.value(n.in[0]);
   const Mat<T>& k = tape.value(n.in[1]);
   const Index group = n.i[0], heads = n.i[1], dim = n.i[2];
-  const Index groups = q.rows() / group;
+  const Index groups = q.rows() / group, width = q.cols();
   const T scale = n.s[0];
   const bool need_q = tape.requires_grad(n.in[0]);
   const bool need_k = tape.requires_grad(n.in[1]);
-  Mat<T>* gq = need_q ? &tape.ZeroedGrad(n.in[0]) : nullptr;
-  Mat<T>* gk = need_k ? &tape.ZeroedGrad(n.in[1]) : nullptr;
-  Mat<T>& dl = n.aux[0];
-  dl.resize(group, group);
+  T* gq = need_q ? tape.ZeroedGrad(n.in[0]).data() : nullptr;
+  T* gk = need_k ? tape.ZeroedGrad(n.in[1]).data() : nullptr;
+  Mat<T>& dl_buf = n.aux[0];
+  dl_buf.resize(1, group);
+  T* dl = dl_buf.data();
   for (Index g = 0; g < groups; ++g) {
     for (Index h = 0; h < heads; ++h) {
-      const auto c = n.value.middleRows((g * heads + h) * group, group);
-      const auto dc = n.grad.middleRows((g * heads + h) * group, group);
-      // Softmax backward, times the logit scale.
+      const Index base = g * group * width + h * dim;  // offset of (row g*group, head h)
       for (Index i = 0; i < group; ++i) {
-        const T dot = c.row(i).dot(dc.row(i));
-        dl.row(i) = (c.row(i).array() * (dc.row(i).array() - dot)).matrix() * scale;
-      }
-      const auto qb = q.block(g * group, h * dim, group, dim);
-      const auto kb = k.block(g * group, h * dim, group, dim);
-      if (need_q) gq->block(g * group, h * dim, group, dim).noalias() += dl.lazyProduct(kb);
-      if (need_k) {
-        gk->block(g * group, h * dim, group, dim).noalias() += dl.transpose().lazyProduct(qb);
+        const Index row = (g * heads + h) * group + i;
+        const T* c = n.value.data() + row * group;
+        const T* dc = n.grad.data() + row * group;
+        T dot = 0;
+        for (Index j = 0; j < group; ++j) dot += c[j] * dc[j];
+        for (Index j = 0; j < group; ++j) dl[j] = c[j] * (dc[j] - dot) * scale;
+        const Index qi = base + i * width;
+        for (Index j = 0; j < group; ++j) {
+          if (dl[j] == T(0)) continue;
+          const Index kj = base + j * width;
+          if (need_q) Axpy(dl[j], k.data() + kj, gq + qi, dim);
+          if (need_k) Axpy(dl[j], q.data() + qi, gk + kj, dim);
+        }
       }
     }
   }
@@ -526,27 +546,28 @@ void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& c = tape.value(n.in[0]);
   const Mat<T>& v = tape.value(n.in[1]);
   const Index group = n.i[0], heads = n.i[1], dim = n.i[2];
-  const Index groups = v.rows() / group;
+  const Index groups = v.rows() / group, width = v.cols();
   const bool need_c = tape.requires_grad(n.in[0]);
   const bool need_v = tape.requires_grad(n.in[1]);
   bool c_ow = false;
-  Mat<T>* gc = need_c ? &tape.GradFor(n.in[0], &c_ow) : nullptr;
-  Mat<T>* gv = need_v ? &tape.ZeroedGrad(n.in[1]) : nullptr;
+  T* gc = need_c ? tape.GradFor(n.in[0], &c_ow).data() : nullptr;
+  T* gv = need_v ? tape.ZeroedGrad(n.in[1]).data() : nullptr;
+  const T* dz = n.grad.data();
   for (Index g = 0; g < groups; ++g) {
     for (Index h = 0; h < heads; ++h) {
-      const auto dz = n.grad.block(g * group, h * dim, group, dim);
-      const auto vb = v.block(g * group, h * dim, group, dim);
-      if (need_c) {
-        auto gcb = gc->middleRows((g * heads + h) * group, group);
-        if (c_ow) {
-          gcb.noalias() = dz.lazyProduct(vb.transpose());
-        } else {
-          gcb.noalias() += dz.lazyProduct(vb.transpose());
+      const Index base = g * group * width + h * dim;
+      for (Index i = 0; i < group; ++i) {
+        const Index row = (g * heads + h) * group + i;
+        const T* dzi = dz + base + i * width;
+        const T* ci = c.data() + row * group;
+        for (Index j = 0; j < group; ++j) {
+          const Index vj = base + j * width;
+          if (need_c) {
+            const T d = Dot(dzi, v.data() + vj, dim);
+            gc[row * group + j] = c_ow ? d : gc[row * group + j] + d;
+          }
+          if (need_v) Axpy(ci[j], dzi, gv + vj, dim);
         }
-      }
-      if (need_v) {
-        const auto cb = c.middleRows((g * heads + h) * group, group);
-        gv->block(g * group, h * dim, group, dim).noalias() += cb.transpose().lazyProduct(dz);
       }
     }
   }
@@ -1070,24 +1091,27 @@ Var<T> AttentionWeights(Var<T> q, Var<T> k, Index group, Index heads, T scale,
   n.value.resize(groups * heads * group, group);
   const Mat<T>& qv = q.value();
   const Mat<T>& kv = k.value();
+  const Index width = qv.cols();
+  constexpr T kNegInf = -std::numeric_limits<T>::infinity();
   for (Index g = 0; g < groups; ++g) {
     for (Index h = 0; h < heads; ++h) {
-      auto c = n.value.middleRows((g * heads + h) * group, group);
-      c.noalias() = qv.block(g * group, h * dim, group, dim)
-                        .lazyProduct(kv.block(g * group, h * dim, group, dim).transpose());
-      c *= scale;
-      if (key_mask != nullptr) {
-        for (Index j = 0; j < group; ++j) {
-          if ((*key_mask)(g * group + j, 0) != T(0)) continue;
-          for (Index i = 0; i < group; ++i) {
-            if (i != j) c(i, j) = -std::numeric_limits<T>::infinity();
-          }
-        }
-      }
+      const Index base = g * group * width + h * dim;
       for (Index i = 0; i < group; ++i) {
-        auto row = c.row(i);
-        row.array() = (row.array() - row.maxCoeff()).exp();
-        row /= row.sum();
+        T* c = n.value.data() + ((g * heads + h) * group + i) * group;
+        const T* qi = qv.data() + base + i * width;
+        T max = kNegInf;
+        for (Index j = 0; j < group; ++j) {
+          const bool keep = key_mask == nullptr || i == j || (*key_mask)(g * group + j, 0) != T(0);
+          c[j] = keep ? Dot(qi, kv.data() + base + j * width, dim) * scale : kNegInf;
+          max = std::max(max, c[j]);
+        }
+        T total = 0;
+        for (Index j = 0; j < group; ++j) {
+          c[j] = std::exp(c[j] - max);
+          total += c[j];
+        }
+        const T inv = T(1) / total;
+        for (Index j = 0; j < group; ++j) c[j] *= inv;
       }
     }
   }
@@ -1111,11 +1135,16 @@ Var<T> AttentionApply(Var<T> c, Var<T> v, Index group, Index heads) {
   n.value.resize(v.rows(), v.cols());
   const Mat<T>& cv = c.value();
   const Mat<T>& vv = v.value();
+  const Index width = vv.cols();
+  n.value.setZero();
   for (Index g = 0; g < groups; ++g) {
     for (Index h = 0; h < heads; ++h) {
-      n.value.block(g * group, h * dim, group, dim).noalias() =
-          cv.middleRows((g * heads + h) * group, group)
-              .lazyProduct(vv.block(g * group, h * dim, group, dim));
+      const Index base = g * group * width + h * dim;
+      for (Index i = 0; i < group; ++i) {
+        const T* ci = cv.data() + ((g * heads + h) * group + i) * group;
+        T* zi = n.value.data() + base + i * width;
+        for (Index j = 0; j < group; ++j) Axpy(ci[j], vv.data() + base + j * width, zi, dim);
+      }
     }
   }
   tape.AddGemmFlops(groups * heads * group, dim, group);

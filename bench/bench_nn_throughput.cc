@@ -1,0 +1,143 @@
+// bench_nn_throughput: forward + backward of the CADP agent's blocks at the learner's sizes
+// (5m_vs_6m: 32 episodes x 5 agents x 71 steps, input 72, hidden 64, 4 heads x 32, 12 actions),
+// float32, single-threaded Eigen, on one reused tape (as the learner runs it).
+//
+// Rows are time-major (core/nn/tensor.h): fc1, the GRU input projection, q/k/v, the attention,
+// fc2, the fusion and the Q head each run once over all 71 x 160 rows; only h W_hh^T runs step by
+// step. FLOPs are the tape's count of matrix-product work (2 m n k per product, forward and
+// backward), so GFLOP/s says how close the engine's overhead lets the pass get to Eigen's GEMM.
+//
+// Prints one line per block and ends with `whole_pass_ms=X whole_pass_gflops=Y`.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+
+#include "core/nn/gradcheck.h"
+#include "core/nn/layers.h"
+#include "core/nn/ops.h"
+#include "core/nn/optim.h"
+
+namespace cadp::nn {
+namespace {
+
+constexpr Index kEpisodes = 32, kAgents = 5, kSteps = 71, kInput = 72, kHidden = 64, kHeads = 4,
+                kHeadDim = 32, kActions = 12;
+constexpr Index kRowsPerStep = kEpisodes * kAgents;
+constexpr Index kRows = kSteps * kRowsPerStep;
+
+double NowMs() {
+  return std::chrono::duration<double, std::milli>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+struct Timing {
+  double ms;
+  double gflop;
+};
+
+// Runs `pass` (which returns the tape's FLOP count) `repeats` times after `warmup` and returns
+// the median time.
+template <typename Fn>
+Timing Measure(Fn pass, int warmup, int repeats) {
+  double flops = 0;
+  for (int k = 0; k < warmup; ++k) flops = pass();
+  std::vector<double> times;
+  for (int k = 0; k < repeats; ++k) {
+    const double start = NowMs();
+    flops = pass();
+    times.push_back(NowMs() - start);
+  }
+  std::sort(times.begin(), times.end());
+  return {times[times.size() / 2], flops * 1e-9};
+}
+
+void Report(const char* name, const Timing& t) {
+  std::printf("block=%s ms=%.3f gflop=%.3f gflops=%.1f\n", name, t.ms, t.gflop,
+              t.gflop / (t.ms * 1e-3));
+}
+
+int Main(int argc, char** argv) {
+  const int repeats = argc > 1 ? std::atoi(argv[1]) : 15;
+  Rng rng(1);
+  Linear<float> fc1(kInput, kHidden, true, &rng);
+  GRUCell<float> rnn(kHidden, kHidden, &rng);
+  MultiHeadSelfAttention<float> att(kInput, kHeads, kHeadDim, &rng);
+  Linear<float> fc2(kHeads * kHeadDim, kHidden, true, &rng);
+  Linear<float> fc_inter(2 * kHidden, kHidden, true, &rng);
+  Linear<float> fc_last0(kHidden, kHidden, true, &rng);
+  Linear<float> fc_last2(kHidden, kActions, true, &rng);
+  ParameterList<float> params;
+  fc1.AppendParameters("fc1", &params);
+  rnn.AppendParameters("rnn", &params);
+  att.AppendParameters("att", &params);
+  fc2.AppendParameters("fc2", &params);
+  fc_inter.AppendParameters("fc_inter", &params);
+  fc_last0.AppendParameters("fc_last.0", &params);
+  fc_last2.AppendParameters("fc_last.2", &params);
+
+  const MatrixF x = RandomMatrix(kRows, kInput, &rng).cast<float>();
+  const MatrixF h0 = MatrixF::Zero(kRowsPerStep, kHidden);
+  std::vector<int> actions(kRows);
+  for (auto& a : actions) a = static_cast<int>(rng.UniformInt(kActions));
+  // The pruning loss reads c_ii: a [rows*heads, N] mask of each block's diagonal.
+  MatrixF diagonal = MatrixF::Zero(kRows * kHeads, kAgents);
+  for (Index r = 0; r < diagonal.rows(); ++r) diagonal(r, r % kAgents) = 1.0f;
+
+  Tape<float> tape;
+  auto whole_pass = [&]() {
+    tape.Reset();
+    ZeroGrad(params);
+    Var<float> xv = tape.InputRef(&x);
+    Var<float> e = Relu(fc1.Forward(tape, xv));
+    Var<float> h = rnn.Unroll(tape, e, tape.InputRef(&h0), kSteps);
+    auto advice = att.Forward(tape, xv, kAgents);
+    Var<float> m = Relu(fc2.Forward(tape, advice.z));
+    Var<float> u = Relu(fc_inter.Forward(tape, ConcatCols<float>({h, m})));
+    Var<float> q = fc_last2.Forward(tape, Relu(fc_last0.Forward(tape, u)));
+    Var<float> td = Mean(Square(GatherCols(q, actions)));
+    Var<float> pruning =
+        Scale(MaskedMean(Log(AddScalar(advice.confidence, 1e-8f)), diagonal), -1.0f);
+    tape.Backward(Add(td, pruning));
+    return tape.gemm_flops();
+  };
+  auto gru_block = [&]() {
+    tape.Reset();
+    ZeroGrad(params);
+    Var<float> e = tape.InputRef(&x);
+    Var<float> h = rnn.Unroll(tape, SliceCols(e, 0, kHidden), tape.InputRef(&h0), kSteps);
+    tape.Backward(Mean(h));
+    return tape.gemm_flops();
+  };
+  auto attention_block = [&]() {
+    tape.Reset();
+    ZeroGrad(params);
+    auto advice = att.Forward(tape, tape.InputRef(&x), kAgents);
+    tape.Backward(Add(Mean(advice.z), Mean(Log(advice.confidence))));
+    return tape.gemm_flops();
+  };
+  Adam<float> adam(params, {.lr = 5e-4});
+  auto adam_step = [&]() {
+    adam.Step();
+    return 0.0;
+  };
+
+  Report("gru_unroll_fwd_bwd", Measure(gru_block, 2, repeats));
+  Report("attention_fwd_bwd", Measure(attention_block, 2, repeats));
+  const Timing adam_t = Measure(adam_step, 2, repeats);
+  std::printf("block=adam_step ms=%.3f params=%zu\n", adam_t.ms, params.size());
+  const Timing whole = Measure(whole_pass, 3, repeats);
+  Report("whole_pass_fwd_bwd", whole);
+  std::printf("rows=%lld steps=%lld tape_nodes=%d\n", static_cast<long long>(kRows),
+              static_cast<long long>(kSteps), tape.size());
+  std::printf("whole_pass_ms=%.3f whole_pass_gflops=%.1f\n", whole.ms,
+              whole.gflop / (whole.ms * 1e-3));
+  return 0;
+}
+
+}  // namespace
+}  // namespace cadp::nn
+
+int main(int argc, char** argv) { return cadp::nn::Main(argc, argv); }
