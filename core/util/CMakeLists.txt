@@ -1,8 +1,8 @@
-add_library(cadp_util logging.cc)
+add_library(cadp_util json.cc logging.cc)
 target_link_libraries(cadp_util PUBLIC absl::status absl::statusor absl::strings absl::str_format
                       absl::synchronization absl::time Threads::Threads)
 cadp_warnings(cadp_util)
 
 if(CADP_BUILD_TESTS)
-  cadp_test(NAME util_test SOURCES status_macros_test.cc rng_test.cc LIBS cadp_util)
+  cadp_test(NAME util_test SOURCES json_test.cc status_macros_test.cc rng_test.cc LIBS cadp_util)
 endif()
