@@ -23,7 +23,9 @@ constexpr float kBeamHalfWidth = 0.15f;
 constexpr uint16_t kUnreached = 0xFFFF;
 constexpr int kMaxFlowFields = 16;
 
-float Dist(float ax, float ay, float bx, float by) { return std::hypot(bx - ax, by - ay); }
+float Len(float dx, float dy) { return std::sqrt(dx * dx + dy * dy); }
+
+float Dist(float ax, float ay, float bx, float by) { return Len(bx - ax, by - ay); }
 
 float EdgeDist(const Unit& a, const Unit& b) {
   return Dist(a.x, a.y, b.x, b.y) - a.stats->radius - b.stats->radius;
@@ -50,6 +52,7 @@ CombatEnv::CombatEnv(const CombatScenario& scenario, const CombatOptions& option
   units_.resize(n_units_);
   last_actions_.assign(n_agents_, -1);
   alive_at_start_.assign(n_units_, 1);
+  order_.assign(n_units_, 0);
   std::fill(std::begin(ally_type_index_), std::end(ally_type_index_), int8_t{-1});
   std::fill(std::begin(enemy_type_index_), std::end(enemy_type_index_), int8_t{-1});
   for (size_t i = 0; i < scenario_.ally_type_order.size(); ++i) {
@@ -452,11 +455,26 @@ void CombatEnv::MoveToward(int index, float gx, float gy, float max_dist) {
   Unit& u = units_[index];
   if (max_dist <= 0) return;
   float dx = gx - u.x, dy = gy - u.y;
-  const float d = std::hypot(dx, dy);
+  const float d = Len(dx, dy);
   if (d < 1e-6f) return;
   const float step = std::min(max_dist, d);
   const PathingGrid* g = GridFor(u);
-  if (g != nullptr && !g->convex && !LineClear(*g, u.x, u.y, gx, gy)) {
+  bool clear = g == nullptr || g->convex;
+  if (!clear) {
+    // Whether the straight line is walkable, cached per (unit cell, goal cell) and judged between
+    // the cells' centres.
+    const int from = static_cast<int>(u.y) * kMapSize + static_cast<int>(u.x);
+    const int to = std::clamp(static_cast<int>(gy), 0, kMapSize - 1) * kMapSize +
+                   std::clamp(static_cast<int>(gx), 0, kMapSize - 1);
+    if (from != u.los_from || to != u.los_to) {
+      u.los_from = from;
+      u.los_to = to;
+      u.los_clear = LineClear(*g, from % kMapSize + 0.5f, from / kMapSize + 0.5f,
+                              to % kMapSize + 0.5f, to / kMapSize + 0.5f);
+    }
+    clear = u.los_clear;
+  }
+  if (!clear) {
     // Walk the breadth-first flow field toward the goal cell: aim at the best neighbour's centre.
     const int goal = std::clamp(static_cast<int>(gy), 0, kMapSize - 1) * kMapSize +
                      std::clamp(static_cast<int>(gx), 0, kMapSize - 1);
@@ -479,7 +497,7 @@ void CombatEnv::MoveToward(int index, float gx, float gy, float max_dist) {
       if (best >= 0) {
         dx = best % kMapSize + 0.5f - u.x;
         dy = best / kMapSize + 0.5f - u.y;
-        const float n = std::hypot(dx, dy);
+        const float n = Len(dx, dy);
         if (n > 1e-6f) {
           TryMove(u, dx / n * step, dy / n * step, g);
           return;
@@ -490,46 +508,81 @@ void CombatEnv::MoveToward(int index, float gx, float gy, float max_dist) {
   TryMove(u, dx / d * step, dy / d * step, g);
 }
 
+bool CombatEnv::Nudge(int index, float dx, float dy) {
+  Unit& u = units_[index];
+  if (dx == 0 && dy == 0) return false;
+  if (PathableFor(index, u.x + dx, u.y + dy)) {
+    u.x += dx;
+    u.y += dy;
+  } else if (dx != 0 && PathableFor(index, u.x + dx, u.y)) {
+    u.x += dx;
+  } else if (dy != 0 && PathableFor(index, u.x, u.y + dy)) {
+    u.y += dy;
+  } else {
+    return false;
+  }
+  return true;
+}
+
 void CombatEnv::ResolveOverlaps(int passes) {
   // SC2 separation: overlapping units of one layer (ground, colossi, air) push each other apart,
-  // half the overlap each (static structures do not move).
+  // half the overlap each (static structures do not move). Sweep and prune along x.
+  int n = 0;
+  float max_radius = 0;
+  for (int i = 0; i < n_units_; ++i) {
+    if (!units_[i].alive) continue;
+    order_[n++] = i;
+    max_radius = std::max(max_radius, units_[i].stats->radius);
+  }
   for (int pass = 0; pass < passes; ++pass) {
+    for (int a = 1; a < n; ++a) {  // insertion sort by x: nearly sorted between passes
+      const int v = order_[a];
+      const float x = units_[v].x;
+      int b = a - 1;
+      while (b >= 0 && units_[order_[b]].x > x) {
+        order_[b + 1] = order_[b];
+        --b;
+      }
+      order_[b + 1] = v;
+    }
     bool moved = false;
-    for (int i = 0; i < n_units_; ++i) {
+    for (int p = 0; p < n; ++p) {
+      const int i = order_[p];
       Unit& a = units_[i];
-      if (!a.alive) continue;
       const int layer_a = a.stats->air ? 2 : (a.stats->cliff_walker ? 1 : 0);
-      for (int j = i + 1; j < n_units_; ++j) {
+      const float reach = a.stats->radius + max_radius;
+      for (int q = p + 1; q < n; ++q) {
+        const int j = order_[q];
         Unit& b = units_[j];
-        if (!b.alive) continue;
+        float dx = b.x - a.x;
+        if (dx >= reach) break;
+        const float rr = a.stats->radius + b.stats->radius;
+        float dy = b.y - a.y;
+        if (std::fabs(dx) >= rr || std::fabs(dy) >= rr) continue;
         const int layer_b = b.stats->air ? 2 : (b.stats->cliff_walker ? 1 : 0);
         if (layer_a != layer_b) continue;
-        const float rr = a.stats->radius + b.stats->radius;
-        float dx = b.x - a.x, dy = b.y - a.y;
-        if (std::fabs(dx) >= rr || std::fabs(dy) >= rr) continue;
-        float d2 = dx * dx + dy * dy;
-        if (d2 >= rr * rr * 0.9999f) continue;
-        float d = std::sqrt(d2);
+        const float d2 = dx * dx + dy * dy;
+        if (d2 >= rr * rr * 0.9801f) continue;  // less than 1% overlap: touching is fine
+        const float dist = std::sqrt(d2);
+        const float overlap = rr - dist;
+        float d = dist;
         if (d < 1e-5f) {  // coincident: separate along a direction fixed by the pair
-          const float angle = 2.399963f * static_cast<float>(i * 31 + j);
-          dx = std::cos(angle);
-          dy = std::sin(angle);
+          const int lo = std::min(i, j), hi = std::max(i, j);
+          const float angle = 2.399963f * static_cast<float>(lo * 31 + hi);
+          dx = i < j ? std::cos(angle) : -std::cos(angle);
+          dy = i < j ? std::sin(angle) : -std::sin(angle);
           d = 1;
         }
-        const float overlap = rr - d;
-        if (overlap < 0.01f * rr) continue;  // touching is fine
         const float wa = a.stats->speed > 0 ? 1.0f : 0.0f, wb = b.stats->speed > 0 ? 1.0f : 0.0f;
         if (wa + wb == 0) continue;
         const float ux = dx / d, uy = dy / d;
+        // Each moves its share, sliding along walls; a share that a wall (or immobility) stops
+        // goes to the other unit.
         const float sa = overlap * wa / (wa + wb), sb = overlap * wb / (wa + wb);
-        if (sa > 0 && PathableFor(i, a.x - ux * sa, a.y - uy * sa)) {
-          a.x -= ux * sa;
-          a.y -= uy * sa;
-        }
-        if (sb > 0 && PathableFor(j, b.x + ux * sb, b.y + uy * sb)) {
-          b.x += ux * sb;
-          b.y += uy * sb;
-        }
+        const bool a_moved = wa > 0 && Nudge(i, -ux * sa, -uy * sa);
+        const bool b_moved = wb > 0 && Nudge(j, ux * sb, uy * sb);
+        if (!a_moved && wb > 0) Nudge(j, ux * sa, uy * sa);
+        if (!b_moved && wa > 0) Nudge(i, -ux * sb, -uy * sb);
         moved = true;
       }
     }
@@ -580,7 +633,7 @@ void CombatEnv::Fire(int attacker, int target) {
   if (s.line_splash) {
     // Colossus: a beam 2.8 long and 0.3 wide across the shot line, centred on the target.
     float dx = t.x - a.x, dy = t.y - a.y;
-    const float d = std::hypot(dx, dy);
+    const float d = Len(dx, dy);
     const float px = d > 1e-6f ? -dy / d : 0.0f, py = d > 1e-6f ? dx / d : 1.0f;
     for (int i = 0; i < n_units_; ++i) {
       Unit& v = units_[i];
@@ -589,7 +642,7 @@ void CombatEnv::Fire(int attacker, int target) {
         const float rx = v.x - t.x, ry = v.y - t.y;
         const float along = std::clamp(rx * px + ry * py, -kBeamHalfLength, kBeamHalfLength);
         const float cx = t.x + along * px - v.x, cy = t.y + along * py - v.y;
-        if (std::hypot(cx, cy) > kBeamHalfWidth + v.stats->radius) continue;
+        if (Len(cx, cy) > kBeamHalfWidth + v.stats->radius) continue;
       }
       Damage(attacker, v, HitDamage(s, v), s.hits);
     }

@@ -107,6 +107,9 @@ struct Unit {
   // Reward bookkeeping: health + shield at the start of the step, and whether its death was paid.
   float prev_health = 0, prev_shield = 0;
   bool death_counted = false;
+  // Movement cache: whether the straight line from cell los_from to cell los_to is walkable.
+  int los_from = -1, los_to = -1;
+  bool los_clear = false;
 };
 
 class CombatEnv final : public Environment {
@@ -155,6 +158,7 @@ class CombatEnv final : public Environment {
   void PlaceGroup(int first, int count, float cx, float cy);
   void SortAllies();
   void ResolveOverlaps(int passes);
+  bool Nudge(int index, float dx, float dy);  // moves if pathable (sliding); false if blocked
   void Tick();
   void EnemyAi(int index);
   void HealerAi(int index);
@@ -190,6 +194,7 @@ class CombatEnv final : public Environment {
   std::vector<Unit> units_;
   std::vector<int32_t> last_actions_;  // per agent, -1 before the first step
   std::vector<uint8_t> alive_at_start_;
+  std::vector<int> order_;  // scratch for ResolveOverlaps (alive units sorted by x)
   float attack_point_x_ = 0, attack_point_y_ = 0;
   int ticks_ = 0;
   mutable std::vector<FlowField> fields_;

@@ -311,7 +311,12 @@ TEST(CombatTest, UnitsDoNotOverlapAfterASteps) {
           if (!a.alive || !b.alive || a.stats->air != b.stats->air) continue;
           if (a.stats->cliff_walker != b.stats->cliff_walker) continue;
           const float rr = a.stats->radius + b.stats->radius;
-          worst = std::max(worst, (rr - std::hypot(a.x - b.x, a.y - b.y)) / rr);
+          const float o = (rr - std::hypot(a.x - b.x, a.y - b.y)) / rr;
+          if (o > 0.15f) {
+            ADD_FAILURE() << i << " " << a.stats->name << " (" << a.x << "," << a.y << ") " << j
+                          << " " << b.stats->name << " (" << b.x << "," << b.y << ")";
+          }
+          worst = std::max(worst, o);
         }
       }
       EXPECT_LT(worst, 0.15f) << "step " << step;

@@ -1,5 +1,6 @@
 #include "core/envs/combat/scenarios.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 
@@ -151,10 +152,20 @@ CombatScenario Standard(std::string name, int limit, Race race, MapTypeTables ty
 
 std::string Describe(const CombatScenario& s) {
   auto team = [&](bool ally) {
-    std::string out;
+    std::vector<std::pair<UnitType, int>> counts;  // in spawn order, one entry per type
     for (const SpawnGroup& g : s.groups) {
       if (g.ally != ally) continue;
-      absl::StrAppend(&out, out.empty() ? "" : " + ", g.count, " ", Stats(g.type).name);
+      auto it = std::find_if(counts.begin(), counts.end(),
+                             [&](const auto& c) { return c.first == g.type; });
+      if (it == counts.end()) {
+        counts.push_back({g.type, g.count});
+      } else {
+        it->second += g.count;
+      }
+    }
+    std::string out;
+    for (const auto& [type, n] : counts) {
+      absl::StrAppend(&out, out.empty() ? "" : " + ", n, " ", Stats(type).name);
     }
     return out;
   };

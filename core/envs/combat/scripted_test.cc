@@ -17,15 +17,19 @@ TEST(ScriptedTest, ParsesPolicyNames) {
 }
 
 // In 3m the built-in AI usually shoots first (it reacts every game loop, the script every 0.5 s)
-// and its nearest-target rule concentrates fire on the front marine, so focus fire wins about
-// 40% there (docs/environments.md); with more units focus fire dominates.
-TEST(ScriptedTest, FocusFireBeatsRandomOn3mAndWinsMostOf8m) {
+// and its nearest-target rule concentrates fire on the leading marine, so focus fire wins about
+// 40% there (docs/environments.md); where concentrating fire matters more it dominates.
+TEST(ScriptedTest, FocusFireBeatsRandomOn3mAndWins2s3zAndMmm) {
   auto r3 = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 40, 1);
   ASSERT_TRUE(r3.ok()) << r3.status();
   EXPECT_GE(r3->win_rate, 0.2) << "mean_return " << r3->mean_return;
-  auto r8 = PlayScriptedEpisodes("combat/8m", EnvironmentOptions(), "focus-fire", 40, 1);
-  ASSERT_TRUE(r8.ok()) << r8.status();
-  EXPECT_GE(r8->win_rate, 0.5) << "mean_return " << r8->mean_return;
+  EXPECT_GT(r3->mean_return, 8.0);
+  auto r = PlayScriptedEpisodes("combat/2s3z", EnvironmentOptions(), "focus-fire", 20, 1);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_GE(r->win_rate, 0.6) << "mean_return " << r->mean_return;
+  r = PlayScriptedEpisodes("combat/MMM", EnvironmentOptions(), "focus-fire", 20, 1);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_GE(r->win_rate, 0.8) << "mean_return " << r->mean_return;
 }
 
 TEST(ScriptedTest, RandomAlmostNeverWins3m) {
