@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "core/envs/combat/scripted.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 
@@ -33,16 +34,9 @@ double RunOnce(cadp::Environment& env, double seconds, cadp::Rng& rng) {
   while (true) {
     for (int batch = 0; batch < 256; ++batch) {
       for (int i = 0; i < s.n_agents; ++i) {
-        const uint8_t* row = avail.data() + static_cast<size_t>(i) * s.n_actions;
-        int n = 0;
-        for (int a = 0; a < s.n_actions; ++a) n += row[a];
-        int pick = static_cast<int>(rng.UniformInt(n));
-        for (int a = 0; a < s.n_actions; ++a) {
-          if (row[a] && pick-- == 0) {
-            actions[i] = a;
-            break;
-          }
-        }
+        actions[i] = cadp::combat::RandomAvailableAction(
+            absl::MakeConstSpan(avail).subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
+            rng);
       }
       auto r = env.Step(actions);
       if (!r.ok()) {

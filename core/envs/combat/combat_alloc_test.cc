@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "core/envs/combat/scripted.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 #include "gtest/gtest.h"
@@ -46,15 +47,9 @@ TEST(CombatAllocTest, StepAndWritesDoNotAllocate) {
     const long before = g_allocations.load();
     for (int step = 0; step < 400; ++step) {
       for (int i = 0; i < s.n_agents; ++i) {
-        int n = 0;
-        for (int a = 0; a < s.n_actions; ++a) n += avail[i * s.n_actions + a];
-        int pick = static_cast<int>(rng.UniformInt(n));
-        for (int a = 0; a < s.n_actions; ++a) {
-          if (avail[i * s.n_actions + a] && pick-- == 0) {
-            actions[i] = a;
-            break;
-          }
-        }
+        actions[i] = combat::RandomAvailableAction(
+            absl::MakeConstSpan(avail).subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
+            rng);
       }
       auto r = env.Step(actions);
       ASSERT_TRUE(r.ok());

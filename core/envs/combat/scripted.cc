@@ -80,6 +80,17 @@ absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name) {
       absl::StrCat("unknown scripted policy '", name, "'; accepted: random, focus-fire, stop"));
 }
 
+int RandomAvailableAction(absl::Span<const uint8_t> avail_row, Rng& rng) {
+  int n = 0;
+  for (uint8_t m : avail_row) n += m != 0;
+  if (n == 0) return -1;
+  int pick = static_cast<int>(rng.UniformInt(n));
+  for (size_t a = 0; a < avail_row.size(); ++a) {
+    if (avail_row[a] && pick-- == 0) return static_cast<int>(a);
+  }
+  return -1;
+}
+
 std::vector<std::string> ScriptedPolicyNames() { return {"random", "focus-fire", "stop"}; }
 
 absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
@@ -95,17 +106,11 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
   const auto* combat = dynamic_cast<const CombatEnv*>(&env);
   switch (policy) {
     case ScriptedPolicy::kRandom: {
-      std::vector<uint8_t> avail = env.AvailActions();
+      const std::vector<uint8_t> avail = env.AvailActions();
       for (int i = 0; i < s.n_agents; ++i) {
-        int n = 0;
-        for (int a = 0; a < s.n_actions; ++a) n += avail[i * s.n_actions + a];
-        int pick = static_cast<int>(rng.UniformInt(n));
-        for (int a = 0; a < s.n_actions; ++a) {
-          if (avail[i * s.n_actions + a] && pick-- == 0) {
-            actions[i] = a;
-            break;
-          }
-        }
+        actions[i] = RandomAvailableAction(
+            absl::MakeConstSpan(avail).subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
+            rng);
       }
       return absl::OkStatus();
     }

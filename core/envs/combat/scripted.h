@@ -34,6 +34,12 @@ enum class ScriptedPolicy { kRandom, kFocusFire, kStop };
 // "random", "focus-fire" (or "focus_fire") and "stop"; INVALID_ARGUMENT naming them otherwise.
 absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name);
 
+// A uniformly random available action from one agent's mask row (n_actions entries, 1 =
+// available), or -1 when none is; draws one number from `rng` and does not allocate.
+//   int a = RandomAvailableAction(absl::MakeConstSpan(avail).subspan(i * n_actions, n_actions),
+//   rng);
+int RandomAvailableAction(absl::Span<const uint8_t> avail_row, Rng& rng);
+
 // The accepted policy names, for help texts.
 std::vector<std::string> ScriptedPolicyNames();
 
