@@ -52,7 +52,7 @@ CombatEnv::CombatEnv(const CombatScenario& scenario, const CombatOptions& option
   units_.resize(n_units_);
   last_actions_.assign(n_agents_, -1);
   alive_at_start_.assign(n_units_, 1);
-  order_.assign(n_units_, 0);
+  bodies_.resize(n_units_);
   std::fill(std::begin(ally_type_index_), std::end(ally_type_index_), int8_t{-1});
   std::fill(std::begin(enemy_type_index_), std::end(enemy_type_index_), int8_t{-1});
   for (size_t i = 0; i < scenario_.ally_type_order.size(); ++i) {
@@ -508,85 +508,99 @@ void CombatEnv::MoveToward(int index, float gx, float gy, float max_dist) {
   TryMove(u, dx / d * step, dy / d * step, g);
 }
 
-bool CombatEnv::Nudge(int index, float dx, float dy) {
-  Unit& u = units_[index];
-  if (dx == 0 && dy == 0) return false;
-  if (PathableFor(index, u.x + dx, u.y + dy)) {
-    u.x += dx;
-    u.y += dy;
-  } else if (dx != 0 && PathableFor(index, u.x + dx, u.y)) {
-    u.x += dx;
-  } else if (dy != 0 && PathableFor(index, u.x, u.y + dy)) {
-    u.y += dy;
+namespace {
+
+// Moves a body by (dx, dy) if it stays on its pathable cells (sliding along walls); false when
+// blocked.
+bool Nudge(CombatEnv::Body& b, float dx, float dy) {
+  auto ok = [&](float x, float y) {
+    if (x < 0 || y < 0 || x >= kMapSize || y >= kMapSize) return false;
+    return b.grid == nullptr || b.grid->PathableAt(x, y);
+  };
+  if (ok(b.x + dx, b.y + dy)) {
+    b.x += dx;
+    b.y += dy;
+  } else if (dx != 0 && ok(b.x + dx, b.y)) {
+    b.x += dx;
+  } else if (dy != 0 && ok(b.x, b.y + dy)) {
+    b.y += dy;
   } else {
     return false;
   }
   return true;
 }
 
+}  // namespace
+
 void CombatEnv::ResolveOverlaps(int passes) {
   // SC2 separation: overlapping units of one layer (ground, colossi, air) push each other apart,
-  // half the overlap each (static structures do not move). Sweep and prune along x.
+  // half the overlap each (static structures do not move). Sweep and prune along x over a compact
+  // copy of the living units.
   int n = 0;
   float max_radius = 0;
   for (int i = 0; i < n_units_; ++i) {
-    if (!units_[i].alive) continue;
-    order_[n++] = i;
-    max_radius = std::max(max_radius, units_[i].stats->radius);
+    const Unit& u = units_[i];
+    if (!u.alive) continue;
+    const UnitStats& st = *u.stats;
+    bodies_[n++] = Body{u.x,          u.y,
+                        st.radius,    static_cast<uint8_t>(st.air ? 2 : (st.cliff_walker ? 1 : 0)),
+                        st.speed > 0, static_cast<int16_t>(i),
+                        GridFor(u)};
+    max_radius = std::max(max_radius, st.radius);
   }
   for (int pass = 0; pass < passes; ++pass) {
     for (int a = 1; a < n; ++a) {  // insertion sort by x: nearly sorted between passes
-      const int v = order_[a];
-      const float x = units_[v].x;
+      const Body v = bodies_[a];
       int b = a - 1;
-      while (b >= 0 && units_[order_[b]].x > x) {
-        order_[b + 1] = order_[b];
+      while (b >= 0 && bodies_[b].x > v.x) {
+        bodies_[b + 1] = bodies_[b];
         --b;
       }
-      order_[b + 1] = v;
+      bodies_[b + 1] = v;
     }
-    bool moved = false;
+    float worst = 0;  // largest overlap this pass, relative to the radii sum
     for (int p = 0; p < n; ++p) {
-      const int i = order_[p];
-      Unit& a = units_[i];
-      const int layer_a = a.stats->air ? 2 : (a.stats->cliff_walker ? 1 : 0);
-      const float reach = a.stats->radius + max_radius;
+      Body& a = bodies_[p];
+      const float reach = a.r + max_radius;
       for (int q = p + 1; q < n; ++q) {
-        const int j = order_[q];
-        Unit& b = units_[j];
+        Body& b = bodies_[q];
         float dx = b.x - a.x;
         if (dx >= reach) break;
-        const float rr = a.stats->radius + b.stats->radius;
+        const float rr = a.r + b.r;
         float dy = b.y - a.y;
-        if (std::fabs(dx) >= rr || std::fabs(dy) >= rr) continue;
-        const int layer_b = b.stats->air ? 2 : (b.stats->cliff_walker ? 1 : 0);
-        if (layer_a != layer_b) continue;
+        if (std::fabs(dx) >= rr || std::fabs(dy) >= rr || a.layer != b.layer) continue;
         const float d2 = dx * dx + dy * dy;
         if (d2 >= rr * rr * 0.9801f) continue;  // less than 1% overlap: touching is fine
         const float dist = std::sqrt(d2);
         const float overlap = rr - dist;
         float d = dist;
         if (d < 1e-5f) {  // coincident: separate along a direction fixed by the pair
-          const int lo = std::min(i, j), hi = std::max(i, j);
+          const int lo = std::min(a.index, b.index), hi = std::max(a.index, b.index);
           const float angle = 2.399963f * static_cast<float>(lo * 31 + hi);
-          dx = i < j ? std::cos(angle) : -std::cos(angle);
-          dy = i < j ? std::sin(angle) : -std::sin(angle);
+          const float sign = a.index < b.index ? 1.0f : -1.0f;
+          dx = sign * std::cos(angle);
+          dy = sign * std::sin(angle);
           d = 1;
         }
-        const float wa = a.stats->speed > 0 ? 1.0f : 0.0f, wb = b.stats->speed > 0 ? 1.0f : 0.0f;
+        const float wa = a.movable ? 1.0f : 0.0f, wb = b.movable ? 1.0f : 0.0f;
         if (wa + wb == 0) continue;
         const float ux = dx / d, uy = dy / d;
         // Each moves its share, sliding along walls; a share that a wall (or immobility) stops
         // goes to the other unit.
         const float sa = overlap * wa / (wa + wb), sb = overlap * wb / (wa + wb);
-        const bool a_moved = wa > 0 && Nudge(i, -ux * sa, -uy * sa);
-        const bool b_moved = wb > 0 && Nudge(j, ux * sb, uy * sb);
-        if (!a_moved && wb > 0) Nudge(j, ux * sa, uy * sa);
-        if (!b_moved && wa > 0) Nudge(i, -ux * sb, -uy * sb);
-        moved = true;
+        const bool a_moved = a.movable && Nudge(a, -ux * sa, -uy * sa);
+        const bool b_moved = b.movable && Nudge(b, ux * sb, uy * sb);
+        if (!a_moved && b.movable) Nudge(b, ux * sa, uy * sa);
+        if (!b_moved && a.movable) Nudge(a, -ux * sb, -uy * sb);
+        worst = std::max(worst, overlap / rr);
       }
     }
-    if (!moved) break;
+    if (worst < 0.04f) break;  // what is left is a fraction of that: units only touch
+  }
+  for (int p = 0; p < n; ++p) {
+    Unit& u = units_[bodies_[p].index];
+    u.x = bodies_[p].x;
+    u.y = bodies_[p].y;
   }
 }
 

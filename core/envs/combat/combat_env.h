@@ -139,6 +139,15 @@ class CombatEnv final : public Environment {
   // Advances the simulation by one tick without agent actions (tests of timing and regeneration).
   void TickForTest() { Tick(); }
 
+  // A unit's collision body, as separation works on it (implementation detail).
+  struct Body {
+    float x, y, r;
+    uint8_t layer;  // 0 ground, 1 cliff walkers, 2 air
+    bool movable;
+    int16_t index;
+    const PathingGrid* grid;  // nullptr: anywhere on the map
+  };
+
  protected:
   void DoReset() override;
   StepResult DoStep(absl::Span<const int32_t> actions) override;
@@ -158,7 +167,6 @@ class CombatEnv final : public Environment {
   void PlaceGroup(int first, int count, float cx, float cy);
   void SortAllies();
   void ResolveOverlaps(int passes);
-  bool Nudge(int index, float dx, float dy);  // moves if pathable (sliding); false if blocked
   void Tick();
   void EnemyAi(int index);
   void HealerAi(int index);
@@ -194,7 +202,7 @@ class CombatEnv final : public Environment {
   std::vector<Unit> units_;
   std::vector<int32_t> last_actions_;  // per agent, -1 before the first step
   std::vector<uint8_t> alive_at_start_;
-  std::vector<int> order_;  // scratch for ResolveOverlaps (alive units sorted by x)
+  std::vector<Body> bodies_;  // scratch for ResolveOverlaps
   float attack_point_x_ = 0, attack_point_y_ = 0;
   int ticks_ = 0;
   mutable std::vector<FlowField> fields_;

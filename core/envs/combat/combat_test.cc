@@ -352,7 +352,9 @@ TEST(CombatTest, ZerglingsFindTheirWayAroundTheRavineRidge) {
   float start = 0;
   for (int i = 0; i < 2; ++i) start += env->units()[i].health + env->units()[i].shield;
   for (int step = 0; step < 40 && !env->needs_reset(); ++step) {
-    ASSERT_TRUE(env->Step({kStop, kStop}).ok());
+    std::vector<int32_t> actions(2);
+    for (int i = 0; i < 2; ++i) actions[i] = env->units()[i].alive ? kStop : kNoOp;
+    ASSERT_TRUE(env->Step(actions).ok());
   }
   float now = 0;
   for (int i = 0; i < 2; ++i) now += env->units()[i].health + env->units()[i].shield;

@@ -11,42 +11,25 @@ namespace {
 
 // Stock StarCraft II (LotV) values at Normal speed; SMAC's map copies (UnitData.xml) set HP,
 // shields, armor, radius, sight and speed. Scan ranges are the enemy AI's acquisition distance
-// (edge to edge): the weapon range, at least 5 (SC2's minimum scan range).
+// (from the unit's centre to the target's edge): the weapon range, at least 5 (SC2's minimum scan
+// range); the spine crawler scans 10 (SMAClite's value).
 std::array<UnitStats, kNumUnitTypes> MakeTable() {
   std::array<UnitStats, kNumUnitTypes> t{};
-  UnitStats& marine = t[static_cast<int>(UnitType::kMarine)];
-  marine = UnitStats{"marine", Race::kTerran,
-                     45,       0,
-                     0,        kLight | kBiological,
-                     0.375f,   9,
-                     2.25f,    6,
-                     0,        0,
-                     1,        5,
-                     0.861f,   15,
-                     true,     true,
-                     5};
-  UnitStats& marauder = t[static_cast<int>(UnitType::kMarauder)];
-  marauder = UnitStats{"marauder", Race::kTerran,
-                       125,        0,
-                       1,          kArmored | kBiological,
-                       0.5625f,    10,
-                       2.25f,      10,
-                       10,         kArmored,
-                       1,          6,
-                       1.5f,       25,
-                       true,       false,
-                       6};
-  UnitStats& medivac = t[static_cast<int>(UnitType::kMedivac)];
-  medivac = UnitStats{"medivac", Race::kTerran,
-                      150,       0,
-                      1,         kArmored | kMechanical,
-                      0.75f,     11,
-                      2.75f,     0,
-                      0,         0,
-                      0,         0,
-                      0,         200,
-                      false,     false,
-                      5};
+  auto at = [&](UnitType type) -> UnitStats& { return t[static_cast<int>(type)]; };
+  // clang-format off
+  //                              name             race           HP   shield armor attributes                         radius   sight speed   damage bonus bonus_attr hits range  cooldown max_cd ground air   scan
+  at(UnitType::kMarine)       = {"marine",        Race::kTerran,  45,  0,     0, kLight | kBiological,                0.375f,  9,    2.25f,   6,     0,    0,         1,   5,     0.861f,  15,    true,  true,  5};
+  at(UnitType::kMarauder)     = {"marauder",      Race::kTerran,  125, 0,     1, kArmored | kBiological,              0.5625f, 10,   2.25f,   10,    10,   kArmored,  1,   6,     1.5f,    25,    true,  false, 6};
+  at(UnitType::kMedivac)      = {"medivac",       Race::kTerran,  150, 0,     1, kArmored | kMechanical,              0.75f,   11,   2.75f,   0,     0,    0,         0,   0,     0,       200,   false, false, 5};
+  at(UnitType::kStalker)      = {"stalker",       Race::kProtoss, 80,  80,    1, kArmored | kMechanical,              0.625f,  10,   2.9531f, 13,    5,    kArmored,  1,   6,     1.87f,   35,    true,  true,  6};
+  at(UnitType::kZealot)       = {"zealot",        Race::kProtoss, 100, 50,    1, kLight | kBiological,                0.5f,    9,    2.25f,   8,     0,    0,         2,   0.1f,  1.2f,    22,    true,  false, 5};
+  at(UnitType::kColossus)     = {"colossus",      Race::kProtoss, 200, 150,   1, kArmored | kMechanical | kMassive,   1.0f,    10,   2.25f,   10,    5,    kLight,    2,   7,     1.5f,    24,    true,  false, 7};
+  at(UnitType::kHydralisk)    = {"hydralisk",     Race::kZerg,    80,  0,     0, kLight | kBiological,                0.625f,  9,    2.25f,   12,    0,    0,         1,   5,     0.83f,   10,    true,  true,  5};
+  at(UnitType::kZergling)     = {"zergling",      Race::kZerg,    35,  0,     0, kLight | kBiological,                0.375f,  8,    2.9531f, 5,     0,    0,         1,   0.1f,  0.696f,  11,    true,  false, 5};
+  at(UnitType::kBaneling)     = {"baneling",      Race::kZerg,    30,  0,     0, kBiological,                         0.375f,  8,    2.5f,    16,    19,   kLight,    1,   0.25f, 0.833f,  1,     true,  false, 5};
+  at(UnitType::kSpineCrawler) = {"spine_crawler", Race::kZerg,    300, 0,     2, kArmored | kBiological | kStructure, 1.0f,    11,   0,       25,    5,    kArmored,  1,   7,     1.85f,   26,    true,  false, 10};
+  // clang-format on
+  UnitStats& medivac = at(UnitType::kMedivac);
   medivac.air = true;
   medivac.healer = true;
   medivac.heal_rate = 9.0f;
@@ -55,92 +38,10 @@ std::array<UnitStats, kNumUnitTypes> MakeTable() {
   medivac.energy_max = 200;
   medivac.energy_regen = 0.5625f;
   medivac.hp_per_energy = 3.0f;
-  UnitStats& stalker = t[static_cast<int>(UnitType::kStalker)];
-  stalker = UnitStats{"stalker", Race::kProtoss,
-                      80,        80,
-                      1,         kArmored | kMechanical,
-                      0.625f,    10,
-                      2.9531f,   13,
-                      5,         kArmored,
-                      1,         6,
-                      1.87f,     35,
-                      true,      true,
-                      6};
-  UnitStats& zealot = t[static_cast<int>(UnitType::kZealot)];
-  zealot = UnitStats{"zealot", Race::kProtoss,
-                     100,      50,
-                     1,        kLight | kBiological,
-                     0.5f,     9,
-                     2.25f,    8,
-                     0,        0,
-                     2,        0.1f,
-                     1.2f,     22,
-                     true,     false,
-                     5};
-  UnitStats& colossus = t[static_cast<int>(UnitType::kColossus)];
-  colossus = UnitStats{"colossus", Race::kProtoss,
-                       200,        150,
-                       1,          kArmored | kMechanical | kMassive,
-                       1.0f,       10,
-                       2.25f,      10,
-                       5,          kLight,
-                       2,          7,
-                       1.5f,       24,
-                       true,       false,
-                       7};
-  colossus.cliff_walker = true;
-  colossus.line_splash = true;
-  UnitStats& hydralisk = t[static_cast<int>(UnitType::kHydralisk)];
-  hydralisk = UnitStats{"hydralisk",
-                        Race::kZerg,
-                        80,
-                        0,
-                        0,
-                        kLight | kBiological,
-                        0.625f,
-                        9,
-                        2.25f,
-                        12,
-                        0,
-                        0,
-                        1,
-                        5,
-                        0.83f,
-                        10,
-                        true,
-                        true,
-                        5};
-  UnitStats& zergling = t[static_cast<int>(UnitType::kZergling)];
-  zergling = UnitStats{"zergling", Race::kZerg, 35,      0,  0,    kLight | kBiological,
-                       0.375f,     8,           2.9531f, 5,  0,    0,
-                       1,          0.1f,        0.696f,  11, true, false,
-                       5};
-  UnitStats& baneling = t[static_cast<int>(UnitType::kBaneling)];
-  baneling =
-      UnitStats{"baneling", Race::kZerg, 30, 0,     0,      kBiological, 0.375f, 8,     2.5f, 16,
-                19,         kLight,      1,  0.25f, 0.833f, 1,           true,   false, 5};
-  baneling.suicide = true;
-  baneling.splash_radius = 2.2f;
-  UnitStats& spine = t[static_cast<int>(UnitType::kSpineCrawler)];
-  spine = UnitStats{"spine_crawler",
-                    Race::kZerg,
-                    300,
-                    0,
-                    2,
-                    kArmored | kBiological | kStructure,
-                    1.0f,
-                    11,
-                    0,
-                    25,
-                    5,
-                    kArmored,
-                    1,
-                    7,
-                    1.85f,
-                    26,
-                    true,
-                    false,
-                    7};
+  at(UnitType::kColossus).cliff_walker = true;
+  at(UnitType::kColossus).line_splash = true;
+  at(UnitType::kBaneling).suicide = true;
+  at(UnitType::kBaneling).splash_radius = 2.2f;
   return t;
 }
 
