@@ -603,5 +603,43 @@ TEST(CombatTest, SeedsGiveDifferentButReproducibleEpisodes) {
   EXPECT_EQ(a->State(), b->State());
 }
 
+
+TEST(CombatOptionsTest, ContinuingEpisodeTruncatesWithoutTerminating) {
+  auto env = Make("3m", {{"continuing_episode", "true"}, {"episode_limit", "2"}});
+  env->Reset();
+  ASSERT_TRUE(env->Step({kStop, kStop, kStop}).ok());
+  auto r = env->Step({kStop, kStop, kStop});
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->truncated);
+  EXPECT_TRUE(r->info.episode_limit);
+  EXPECT_FALSE(r->terminated);
+}
+
+TEST(CombatRewardTest, SparseAndNegativeRewards) {
+  auto sparse = Make("3m", {{"reward_sparse", "true"}, {"reward_scale", "false"}});
+  sparse->Reset();
+  auto u = sparse->mutable_units();
+  u[3].x = u[0].x + 1;
+  u[3].y = u[0].y;
+  u[3].health = 1;
+  auto r = sparse->Step({kFirstTargetAction, kStop, kStop});
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->reward, 0.0f) << "no reward before the end";
+
+  // With reward_only_positive off, damage taken counts against the team.
+  auto dense = Make("3m", {{"reward_only_positive", "false"}, {"reward_scale", "false"}});
+  dense->Reset();
+  auto v = dense->mutable_units();
+  v[3].x = v[0].x + 1;  // enemy 0 beside the stopped agents shoots one of them
+  v[3].y = v[0].y;
+  r = dense->Step({kStop, kStop, kStop});
+  ASSERT_TRUE(r.ok());
+  EXPECT_LT(r->reward, 0.0f);
+  float taken = 0;
+  for (int i = 0; i < 3; ++i) taken += 45 - dense->units()[i].health;
+  EXPECT_GT(taken, 0);
+  EXPECT_FLOAT_EQ(r->reward, -0.5f * taken);
+}
+
 }  // namespace
 }  // namespace cadp::combat
