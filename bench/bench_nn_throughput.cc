@@ -7,11 +7,14 @@
 // step. FLOPs are the tape's count of matrix-product work (2 m n k per product, forward and
 // backward), so GFLOP/s says how close the engine's overhead lets the pass get to Eigen's GEMM.
 //
-// Prints one line per block and ends with `whole_pass_ms=X whole_pass_gflops=Y`.
+// Each figure is the fastest of `repeats` passes (argument 1, default 15) after a warm-up, with
+// the median wall-clock and thread CPU times beside it. Prints one line per block and ends with
+// `whole_pass_ms=X whole_pass_gflops=Y`.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <vector>
 
 #include "core/nn/gradcheck.h"
@@ -33,30 +36,39 @@ double NowMs() {
       .count();
 }
 
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
 struct Timing {
-  double ms;
+  double ms;         // fastest wall-clock pass (robust to other processes on a shared machine)
+  double median_ms;  // median wall-clock pass
+  double cpu_ms;     // median thread CPU time per pass
   double gflop;
 };
 
-// Runs `pass` (which returns the tape's FLOP count) `repeats` times after `warmup` and returns
-// the median time.
+// Runs `pass` (which returns the tape's FLOP count) `repeats` times after `warmup`.
 template <typename Fn>
 Timing Measure(Fn pass, int warmup, int repeats) {
   double flops = 0;
   for (int k = 0; k < warmup; ++k) flops = pass();
-  std::vector<double> times;
+  std::vector<double> times, cpu;
   for (int k = 0; k < repeats; ++k) {
-    const double start = NowMs();
+    const double start = NowMs(), cpu_start = ThreadCpuMs();
     flops = pass();
     times.push_back(NowMs() - start);
+    cpu.push_back(ThreadCpuMs() - cpu_start);
   }
   std::sort(times.begin(), times.end());
-  return {times[times.size() / 2], flops * 1e-9};
+  std::sort(cpu.begin(), cpu.end());
+  return {times.front(), times[times.size() / 2], cpu[cpu.size() / 2], flops * 1e-9};
 }
 
 void Report(const char* name, const Timing& t) {
-  std::printf("block=%s ms=%.3f gflop=%.3f gflops=%.1f\n", name, t.ms, t.gflop,
-              t.gflop / (t.ms * 1e-3));
+  std::printf("block=%s ms=%.3f median_ms=%.3f cpu_ms=%.3f gflop=%.3f gflops=%.1f\n", name, t.ms,
+              t.median_ms, t.cpu_ms, t.gflop, t.gflop / (t.ms * 1e-3));
 }
 
 int Main(int argc, char** argv) {
@@ -118,6 +130,18 @@ int Main(int argc, char** argv) {
     tape.Backward(Add(Mean(advice.z), Mean(Log(advice.confidence))));
     return tape.gemm_flops();
   };
+  // The target network's pass: forward only, no gradients recorded.
+  auto forward_only = [&]() {
+    tape.Reset();
+    Var<float> xv = tape.InputRef(&x);
+    Var<float> e = Relu(fc1.Forward(tape, xv));
+    Var<float> h = rnn.Unroll(tape, e, tape.InputRef(&h0), kSteps);
+    auto advice = att.Forward(tape, xv, kAgents);
+    Var<float> m = Relu(fc2.Forward(tape, advice.z));
+    Var<float> u = Relu(fc_inter.Forward(tape, ConcatCols<float>({h, m})));
+    fc_last2.Forward(tape, Relu(fc_last0.Forward(tape, u)));
+    return tape.gemm_flops();
+  };
   Adam<float> adam(params, {.lr = 5e-4});
   auto adam_step = [&]() {
     adam.Step();
@@ -128,6 +152,9 @@ int Main(int argc, char** argv) {
   Report("attention_fwd_bwd", Measure(attention_block, 2, repeats));
   const Timing adam_t = Measure(adam_step, 2, repeats);
   std::printf("block=adam_step ms=%.3f params=%zu\n", adam_t.ms, params.size());
+  tape.set_grad_enabled(false);
+  Report("forward_only_no_grad", Measure(forward_only, 2, repeats));
+  tape.set_grad_enabled(true);
   const Timing whole = Measure(whole_pass, 3, repeats);
   Report("whole_pass_fwd_bwd", whole);
   std::printf("rows=%lld steps=%lld tape_nodes=%d\n", static_cast<long long>(kRows),

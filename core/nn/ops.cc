@@ -191,6 +191,18 @@ void MulBackward(Tape<T>& tape, Node<T>& n) {
   }
 }
 
+// aux[0] = b expanded to a's shape.
+template <typename T>
+void DivBackward(Tape<T>& tape, Node<T>& n) {
+  if (tape.requires_grad(n.in[0])) {
+    tape.AccumulateGrad(n.in[0], (n.grad.array() / n.aux[0].array()).matrix());
+  }
+  if (tape.requires_grad(n.in[1])) {
+    n.aux[1] = (-n.grad.array() * n.value.array() / n.aux[0].array()).matrix();
+    AccumulateReduced(tape, n.in[1], static_cast<Broadcast>(n.i[0]), n.aux[1]);
+  }
+}
+
 template <typename T>
 void MulConstBackward(Tape<T>& tape, Node<T>& n) {
   tape.AccumulateGrad(n.in[0], (n.grad.array() * n.aux[0].array()).matrix());
@@ -370,6 +382,12 @@ void ReshapeBackward(Tape<T>& tape, Node<T>& n) {
 // ---- Indexing and reductions ----
 
 template <typename T>
+void GatherRowsBackward(Tape<T>& tape, Node<T>& n) {
+  Mat<T>& g = tape.ZeroedGrad(n.in[0]);
+  for (size_t k = 0; k < n.idx.size(); ++k) g.row(n.idx[k]) += n.grad.row(k);
+}
+
+template <typename T>
 void GatherColsBackward(Tape<T>& tape, Node<T>& n) {
   Mat<T>& g = tape.ZeroedGrad(n.in[0]);
   for (Index r = 0; r < g.rows(); ++r) g(r, n.idx[r]) += n.grad(r, 0);
@@ -502,7 +520,24 @@ void Axpy(T alpha, const T* __restrict x, T* __restrict y, Index n) {
   for (Index e = 0; e < n; ++e) y[e] += alpha * x[e];
 }
 
-// AttentionWeights: in = {q, k}; i = {group, heads, head_dim}; s[0] = scale; aux[0] = dL row.
+// out[0..n) = sum_j w[j] * rows[j * stride .. + n) for j < count, then stored into dst (assign
+// when `assign`, else add).
+template <typename T>
+void WeightedRowSum(const T* w, const T* rows, Index stride, Index count, Index n, bool assign,
+                    T* __restrict tmp, T* __restrict dst) {
+  for (Index e = 0; e < n; ++e) tmp[e] = 0;
+  for (Index j = 0; j < count; ++j) {
+    if (w[j] != T(0)) Axpy(w[j], rows + j * stride, tmp, n);
+  }
+  if (assign) {
+    for (Index e = 0; e < n; ++e) dst[e] = tmp[e];
+  } else {
+    for (Index e = 0; e < n; ++e) dst[e] += tmp[e];
+  }
+}
+
+// AttentionWeights: in = {q, k}; i = {group, heads, head_dim}; s[0] = scale;
+// aux[0] = dL of one block [group, group] and its transpose, aux[1] = a row scratch.
 template <typename T>
 void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& q = tape.value(n.in[0]);
@@ -512,35 +547,45 @@ void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
   const T scale = n.s[0];
   const bool need_q = tape.requires_grad(n.in[0]);
   const bool need_k = tape.requires_grad(n.in[1]);
-  T* gq = need_q ? tape.ZeroedGrad(n.in[0]).data() : nullptr;
-  T* gk = need_k ? tape.ZeroedGrad(n.in[1]).data() : nullptr;
-  Mat<T>& dl_buf = n.aux[0];
-  dl_buf.resize(1, group);
-  T* dl = dl_buf.data();
+  bool q_ow = false, k_ow = false;
+  T* gq = need_q ? tape.GradFor(n.in[0], &q_ow).data() : nullptr;
+  T* gk = need_k ? tape.GradFor(n.in[1], &k_ow).data() : nullptr;
+  n.aux[0].resize(2, group * group);
+  n.aux[1].resize(1, dim);
+  T* dl = n.aux[0].data();                   // dl[i * group + j]
+  T* dlt = n.aux[0].data() + group * group;  // dlt[j * group + i]
+  T* tmp = n.aux[1].data();
   for (Index g = 0; g < groups; ++g) {
     for (Index h = 0; h < heads; ++h) {
       const Index base = g * group * width + h * dim;  // offset of (row g*group, head h)
+      // Softmax backward, times the logit scale.
       for (Index i = 0; i < group; ++i) {
         const Index row = (g * heads + h) * group + i;
         const T* c = n.value.data() + row * group;
         const T* dc = n.grad.data() + row * group;
         T dot = 0;
         for (Index j = 0; j < group; ++j) dot += c[j] * dc[j];
-        for (Index j = 0; j < group; ++j) dl[j] = c[j] * (dc[j] - dot) * scale;
-        const Index qi = base + i * width;
         for (Index j = 0; j < group; ++j) {
-          if (dl[j] == T(0)) continue;
-          const Index kj = base + j * width;
-          if (need_q) Axpy(dl[j], k.data() + kj, gq + qi, dim);
-          if (need_k) Axpy(dl[j], q.data() + qi, gk + kj, dim);
+          const T d = c[j] * (dc[j] - dot) * scale;
+          dl[i * group + j] = d;
+          dlt[j * group + i] = d;
         }
+      }
+      for (Index i = 0; i < group; ++i) {
+        const Index off = base + i * width;
+        // dq_i = sum_j dl_ij k_j; dk_i = sum_j dl_ji q_j.
+        if (need_q)
+          WeightedRowSum(dl + i * group, k.data() + base, width, group, dim, q_ow, tmp, gq + off);
+        if (need_k)
+          WeightedRowSum(dlt + i * group, q.data() + base, width, group, dim, k_ow, tmp, gk + off);
       }
     }
   }
   tape.AddGemmFlops(groups * heads * group, dim, group * ((need_q ? 1 : 0) + (need_k ? 1 : 0)));
 }
 
-// AttentionApply: in = {c, v}; i = {group, heads, head_dim}.
+// AttentionApply: in = {c, v}; i = {group, heads, head_dim}; aux[0] = c^T of one block,
+// aux[1] = a row scratch.
 template <typename T>
 void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& c = tape.value(n.in[0]);
@@ -549,24 +594,37 @@ void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
   const Index groups = v.rows() / group, width = v.cols();
   const bool need_c = tape.requires_grad(n.in[0]);
   const bool need_v = tape.requires_grad(n.in[1]);
-  bool c_ow = false;
+  bool c_ow = false, v_ow = false;
   T* gc = need_c ? tape.GradFor(n.in[0], &c_ow).data() : nullptr;
-  T* gv = need_v ? tape.ZeroedGrad(n.in[1]).data() : nullptr;
+  T* gv = need_v ? tape.GradFor(n.in[1], &v_ow).data() : nullptr;
+  n.aux[0].resize(1, group * group);
+  n.aux[1].resize(1, dim);
+  T* ct = n.aux[0].data();
+  T* tmp = n.aux[1].data();
   const T* dz = n.grad.data();
   for (Index g = 0; g < groups; ++g) {
     for (Index h = 0; h < heads; ++h) {
       const Index base = g * group * width + h * dim;
-      for (Index i = 0; i < group; ++i) {
-        const Index row = (g * heads + h) * group + i;
-        const T* dzi = dz + base + i * width;
-        const T* ci = c.data() + row * group;
-        for (Index j = 0; j < group; ++j) {
-          const Index vj = base + j * width;
-          if (need_c) {
-            const T d = Dot(dzi, v.data() + vj, dim);
-            gc[row * group + j] = c_ow ? d : gc[row * group + j] + d;
+      const T* cb = c.data() + (g * heads + h) * group * group;
+      if (need_c) {
+        // dc_ij = dz_i . v_j
+        for (Index i = 0; i < group; ++i) {
+          T* gci = gc + ((g * heads + h) * group + i) * group;
+          const T* dzi = dz + base + i * width;
+          for (Index j = 0; j < group; ++j) {
+            const T d = Dot(dzi, v.data() + base + j * width, dim);
+            gci[j] = c_ow ? d : gci[j] + d;
           }
-          if (need_v) Axpy(ci[j], dzi, gv + vj, dim);
+        }
+      }
+      if (need_v) {
+        // dv_j = sum_i c_ij dz_i
+        for (Index i = 0; i < group; ++i) {
+          for (Index j = 0; j < group; ++j) ct[j * group + i] = cb[i * group + j];
+        }
+        for (Index j = 0; j < group; ++j) {
+          WeightedRowSum(ct + j * group, dz + base, width, group, dim, v_ow, tmp,
+                         gv + base + j * width);
         }
       }
     }
@@ -689,6 +747,16 @@ Var<T> Mul(Var<T> a, Var<T> b) {
                   n->aux.resize(2);
                   Expand(bv, kind, av.rows(), av.cols(), &n->aux[0]);
                   n->value = (av.array() * n->aux[0].array()).matrix();
+                });
+}
+
+template <typename T>
+Var<T> Div(Var<T> a, Var<T> b) {
+  return Binary(a, b, &DivBackward<T>,
+                [](const Mat<T>& av, const Mat<T>& bv, Broadcast kind, Node<T>* n) {
+                  n->aux.resize(2);
+                  Expand(bv, kind, av.rows(), av.cols(), &n->aux[0]);
+                  n->value = (av.array() / n->aux[0].array()).matrix();
                 });
 }
 
@@ -902,6 +970,20 @@ Var<T> Reshape(Var<T> x, Index rows, Index cols) {
 }
 
 template <typename T>
+Var<T> GatherRows(Var<T> x, const std::vector<int>& index) {
+  Var<T> out = TapeOf(x).NewNode(&GatherRowsBackward<T>, {x});
+  Node<T>& n = NodeOf(out);
+  const Mat<T>& xv = x.value();
+  n.value.resize(static_cast<Index>(index.size()), xv.cols());
+  n.idx.assign(index.begin(), index.end());
+  for (size_t k = 0; k < index.size(); ++k) {
+    CADP_CHECK(index[k] >= 0 && index[k] < xv.rows()) << "GatherRows: index out of range";
+    n.value.row(k) = xv.row(index[k]);
+  }
+  return out;
+}
+
+template <typename T>
 Var<T> GatherCols(Var<T> x, const std::vector<int>& index) {
   CADP_CHECK(static_cast<Index>(index.size()) == x.rows()) << "GatherCols: one index per row";
   Var<T> out = TapeOf(x).NewNode(&GatherColsBackward<T>, {x});
@@ -1087,7 +1169,7 @@ Var<T> AttentionWeights(Var<T> q, Var<T> k, Index group, Index heads, T scale,
   n.i[1] = heads;
   n.i[2] = dim;
   n.s[0] = scale;
-  n.aux.resize(1);
+  n.aux.resize(2);
   n.value.resize(groups * heads * group, group);
   const Mat<T>& qv = q.value();
   const Mat<T>& kv = k.value();
@@ -1129,6 +1211,7 @@ Var<T> AttentionApply(Var<T> c, Var<T> v, Index group, Index heads) {
   const Index groups = v.rows() / group, dim = v.cols() / heads;
   Var<T> out = tape.NewNode(&AttentionApplyBackward<T>, {c, v});
   Node<T>& n = NodeOf(out);
+  n.aux.resize(2);
   n.i[0] = group;
   n.i[1] = heads;
   n.i[2] = dim;
@@ -1159,6 +1242,7 @@ Var<T> AttentionApply(Var<T> c, Var<T> v, Index group, Index heads) {
   template Var<T> Add(Var<T>, Var<T>);                                                 \
   template Var<T> Sub(Var<T>, Var<T>);                                                 \
   template Var<T> Mul(Var<T>, Var<T>);                                                 \
+  template Var<T> Div(Var<T>, Var<T>);                                                 \
   template Var<T> Affine(Var<T>, T, T);                                                \
   template Var<T> MulConst(Var<T>, const Matrix<T>&);                                  \
   template Var<T> Relu(Var<T>);                                                        \
@@ -1179,6 +1263,7 @@ Var<T> AttentionApply(Var<T> c, Var<T> v, Index group, Index heads) {
   template Var<T> SliceRows(Var<T>, Index, Index);                                     \
   template Var<T> Reshape(Var<T>, Index, Index);                                       \
   template Var<T> GatherCols(Var<T>, const std::vector<int>&);                         \
+  template Var<T> GatherRows(Var<T>, const std::vector<int>&);                         \
   template Var<T> MaskedMaxCols(Var<T>, const Matrix<T>&);                             \
   template std::vector<int> MaskedArgmaxCols(const Matrix<T>&, const Matrix<T>&);      \
   template Var<T> Sum(Var<T>);                                                         \

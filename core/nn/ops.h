@@ -43,6 +43,8 @@ template <typename T>
 Var<T> Sub(Var<T> a, Var<T> b);
 template <typename T>
 Var<T> Mul(Var<T> a, Var<T> b);
+template <typename T>
+Var<T> Div(Var<T> a, Var<T> b);
 // x * s + c for scalars s and c.
 template <typename T>
 Var<T> Affine(Var<T> x, T scale, T shift);
@@ -105,6 +107,10 @@ template <typename T>
 Var<T> Reshape(Var<T> x, Index rows, Index cols);
 
 // ---- Indexing and reductions ----
+// [index.size(), C]: row k = x's row index[k] (any order, repeats allowed; the gradient
+// scatter-adds back). Reorders batch-major rows (b, t, i) into time-major (t, b, i) and back.
+template <typename T>
+Var<T> GatherRows(Var<T> x, const std::vector<int>& index);
 // [R, 1]: x(r, index[r]) (the chosen action's Q). index.size() == R, each in [0, C).
 template <typename T>
 Var<T> GatherCols(Var<T> x, const std::vector<int>& index);

@@ -71,6 +71,8 @@ TEST(OpsGradTest, BroadcastingArithmetic) {
     EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Add(x[0], x[1]); }, {a, b});
     EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Sub(x[0], x[1]); }, {a, b});
     EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Mul(x[0], x[1]); }, {a, b});
+    const MatrixD positive = (b.array().abs() + 0.5).matrix();
+    EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return Div(x[0], x[1]); }, {a, positive});
     EXPECT_GRADS_OK([b](Tape<double>&, const In& x) { return MulConst(x[0], b); }, {a});
     EXPECT_GRADS_OK([b](Tape<double>&, const In& x) { return MaskedSum(x[0], b); }, {a});
     EXPECT_GRADS_OK([b](Tape<double>&, const In& x) { return MaskedMean(x[0], b); }, {a});
@@ -160,6 +162,8 @@ TEST(OpsGradTest, GatherAndMaskedMax) {
   Rng rng(11);
   const MatrixD x = RandomMatrix(4, 3, &rng);
   const std::vector<int> idx = {2, 0, 1, 1};
+  const std::vector<int> rows = {3, 1, 1, 0, 2};
+  EXPECT_GRADS_OK([rows](Tape<double>&, const In& v) { return GatherRows(v[0], rows); }, {x});
   EXPECT_GRADS_OK([idx](Tape<double>&, const In& v) { return GatherCols(v[0], idx); }, {x});
   MatrixD avail(4, 3);
   avail << 1, 0, 1, 0, 1, 0, 1, 1, 1, 0, 0, 1;
