@@ -603,7 +603,6 @@ TEST(CombatTest, SeedsGiveDifferentButReproducibleEpisodes) {
   EXPECT_EQ(a->State(), b->State());
 }
 
-
 TEST(CombatOptionsTest, ContinuingEpisodeTruncatesWithoutTerminating) {
   auto env = Make("3m", {{"continuing_episode", "true"}, {"episode_limit", "2"}});
   env->Reset();

@@ -48,9 +48,13 @@ int FocusFire(const CombatEnv& env, int agent) {
     if (!available(a)) continue;
     const int k = a - kFirstTargetAction;
     const Unit& v = env.units()[u.stats->healer ? k : n_agents + k];
-    // Lowest health first; among equals the nearest (ties are common at first contact).
-    const float key = (u.stats->healer ? v.health / v.health_max : v.health + v.shield) * 1e3f +
-                      std::hypot(v.x - u.x, v.y - u.y);
+    // Enemies the weapon reaches without walking first, then the lowest health, then the nearest
+    // (ties are common at first contact).
+    const float d = std::hypot(v.x - u.x, v.y - u.y);
+    const float reach = (u.stats->healer ? u.stats->heal_range : u.stats->range) + u.stats->radius +
+                        v.stats->radius;
+    const float key = (d <= reach ? 0.0f : 1e7f) +
+                      (u.stats->healer ? v.health / v.health_max : v.health + v.shield) * 1e3f + d;
     if (u.stats->healer && v.health >= v.health_max) continue;
     if (key < best_key) best_key = key, best = a;
   }

@@ -1,9 +1,11 @@
 // Scripted policies for combat scenarios: baselines and sanity checks of whole battles.
 //
 //   random      a uniformly random available action per agent (any Environment)
-//   focus-fire  every agent attacks the lowest-health (HP + shield) enemy it can shoot, else moves
-//               toward the nearest living enemy; medivacs heal the most damaged ally in range,
-//               else follow the nearest ally (combat scenarios only)
+//   focus-fire  every agent attacks the lowest-health (HP + shield) enemy it can shoot - first
+//               among those its weapon reaches without walking, then among the attackable ones
+//               (the mask), nearest among equals - else moves toward the nearest living enemy;
+//               medivacs heal the most damaged ally likewise, else follow the nearest ally
+//               (combat scenarios only)
 //   stop        every living agent stops (allied units never auto-attack, so this loses)
 //
 // The scripts read the true unit positions (CombatEnv::units()), as SMAC's scripted baselines do.
