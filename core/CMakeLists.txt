@@ -3,3 +3,7 @@
 add_subdirectory(util)
 add_subdirectory(nn)
 add_subdirectory(envs)
+add_subdirectory(agents)
+add_subdirectory(mixers)
+add_subdirectory(learners)
+add_subdirectory(runtime)

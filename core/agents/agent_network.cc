@@ -1,0 +1,182 @@
+#include "core/agents/agent_network.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/nn/ops.h"
+#include "core/util/logging.h"
+
+namespace cadp {
+
+AgentInputLayout MakeAgentInputLayout(const AgentConfig& config, int n_agents, int n_actions,
+                                      int obs_size) {
+  AgentInputLayout l;
+  l.n_agents = n_agents;
+  l.n_actions = n_actions;
+  l.obs_size = obs_size;
+  int width = obs_size;
+  if (config.input_last_action) {
+    l.last_action_offset = width;
+    width += n_actions;
+  }
+  if (config.input_agent_id) {
+    l.agent_id_offset = width;
+    width += n_agents;
+  }
+  l.input_size = width;
+  return l;
+}
+
+absl::Status ValidateAgentConfig(const AgentConfig& config, int n_agents, int n_actions,
+                                 int obs_size) {
+  if (n_agents <= 0 || n_actions <= 0 || obs_size < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("agent: bad environment sizes n_agents=", n_agents, " n_actions=", n_actions,
+                     " obs_size=", obs_size));
+  }
+  if (config.kind != AgentKind::kRnn && config.kind != AgentKind::kCadp) {
+    return absl::InvalidArgumentError("agent.kind: unknown agent kind");
+  }
+  if (config.hidden_dim <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("agent.hidden_dim must be positive, got ", config.hidden_dim));
+  }
+  if (config.kind == AgentKind::kCadp) {
+    if (config.attention_heads <= 0 || config.attention_embed_dim <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("agent.attention_heads and agent.attention_embed_dim must be positive, got ",
+                       config.attention_heads, " and ", config.attention_embed_dim));
+    }
+    if (config.advice_path != AdvicePath::kHead && config.advice_path != AdvicePath::kRecurrent) {
+      return absl::InvalidArgumentError("agent.advice_path: unknown advice path");
+    }
+  }
+  if (MakeAgentInputLayout(config, n_agents, n_actions, obs_size).input_size == 0) {
+    return absl::InvalidArgumentError("agent: the agent input is empty");
+  }
+  return absl::OkStatus();
+}
+
+template <typename T>
+void BuildAgentInputs(const AgentInputLayout& l, const EpisodeBatch& batch, nn::Matrix<T>* x) {
+  const int B = batch.batch_size, Tm = batch.max_t, N = l.n_agents, O = l.obs_size;
+  CADP_CHECK(batch.n_agents == N && batch.obs_size == O && batch.n_actions == l.n_actions)
+      << "BuildAgentInputs: batch sizes differ from the agent's";
+  x->setZero(static_cast<nn::Index>(Tm + 1) * B * N, l.input_size);
+  for (int t = 0; t <= Tm; ++t) {
+    for (int b = 0; b < B; ++b) {
+      for (int i = 0; i < N; ++i) {
+        T* row = x->data() + ((static_cast<nn::Index>(t) * B + b) * N + i) * l.input_size;
+        const float* o = batch.obs.data() + ((static_cast<size_t>(b) * (Tm + 1) + t) * N + i) * O;
+        for (int f = 0; f < O; ++f) row[f] = static_cast<T>(o[f]);
+        if (l.last_action_offset >= 0 && t > 0) {
+          const int a = batch.actions[(static_cast<size_t>(b) * Tm + (t - 1)) * N + i];
+          if (a >= 0 && a < l.n_actions) row[l.last_action_offset + a] = T(1);
+        }
+        if (l.agent_id_offset >= 0) row[l.agent_id_offset + i] = T(1);
+      }
+    }
+  }
+}
+
+template <typename T>
+void BuildStepInputs(const AgentInputLayout& l, const float* obs, const int32_t* last_actions,
+                     int envs, nn::Matrix<T>* x) {
+  const int N = l.n_agents, O = l.obs_size;
+  x->setZero(static_cast<nn::Index>(envs) * N, l.input_size);
+  for (int r = 0; r < envs * N; ++r) {
+    T* row = x->data() + static_cast<nn::Index>(r) * l.input_size;
+    const float* o = obs + static_cast<size_t>(r) * O;
+    for (int f = 0; f < O; ++f) row[f] = static_cast<T>(o[f]);
+    if (l.last_action_offset >= 0) {
+      const int a = last_actions[r];
+      if (a >= 0 && a < l.n_actions) row[l.last_action_offset + a] = T(1);
+    }
+    if (l.agent_id_offset >= 0) row[l.agent_id_offset + r % N] = T(1);
+  }
+}
+
+template <typename T>
+AgentNetwork<T>::AgentNetwork(const AgentConfig& config, int n_agents, int n_actions, int obs_size,
+                              Rng* rng)
+    : config_(config), layout_(MakeAgentInputLayout(config, n_agents, n_actions, obs_size)) {
+  const nn::Index H = config.hidden_dim, in = layout_.input_size, A = n_actions;
+  // Construction order = the authors' module order, so a seed fixes the same draws per layer.
+  fc1_ = std::make_unique<nn::Linear<T>>(in, H, true, rng);
+  if (config.kind == AgentKind::kRnn) {
+    rnn_ = std::make_unique<nn::GRUCell<T>>(H, H, rng);
+    fc2_ = std::make_unique<nn::Linear<T>>(H, A, true, rng);
+    return;
+  }
+  const nn::Index KE = static_cast<nn::Index>(config.attention_heads) * config.attention_embed_dim;
+  const bool head = config.advice_path == AdvicePath::kHead;
+  rnn_ = std::make_unique<nn::GRUCell<T>>(head ? H : 2 * H, H, rng);
+  att_ = std::make_unique<nn::MultiHeadSelfAttention<T>>(in, config.attention_heads,
+                                                         config.attention_embed_dim, rng);
+  fc2_ = std::make_unique<nn::Linear<T>>(KE, H, true, rng);
+  if (head) fc_inter_ = std::make_unique<nn::Linear<T>>(2 * H, H, true, rng);
+  fc_last0_ = std::make_unique<nn::Linear<T>>(H, H, true, rng);
+  fc_last2_ = std::make_unique<nn::Linear<T>>(H, A, true, rng);
+}
+
+template <typename T>
+typename AgentNetwork<T>::Output AgentNetwork<T>::Forward(nn::Tape<T>& tape, nn::Var<T> x,
+                                                          nn::Var<T> h0, nn::Index steps,
+                                                          nn::Index envs, ExecutionMode mode,
+                                                          const nn::Matrix<T>* key_mask) {
+  const nn::Index N = layout_.n_agents;
+  CADP_CHECK(x.cols() == layout_.input_size && x.rows() == steps * envs * N)
+      << "AgentNetwork::Forward: x [" << x.rows() << "," << x.cols() << "] for " << steps
+      << " steps of " << envs << " envs of " << N << " agents with " << layout_.input_size
+      << " inputs";
+  Output out;
+  nn::Var<T> e = nn::Relu(fc1_->Forward(tape, x));
+  if (config_.kind == AgentKind::kRnn) {
+    out.hidden = rnn_->Unroll(tape, e, h0, steps);
+    out.q = fc2_->Forward(tape, out.hidden);
+    return out;
+  }
+  nn::Var<T> z;
+  if (mode == ExecutionMode::kCentralized) {
+    const nn::Matrix<T>* mask = config_.mask_dead_agents ? key_mask : nullptr;
+    auto advice = att_->Forward(tape, x, N, mask);
+    z = advice.z;
+    out.confidence = advice.confidence;
+  } else {
+    // c = I: each agent's message is its own value vector (the authors' att.values).
+    z = att_->tovalues().Forward(tape, x);
+  }
+  nn::Var<T> m = nn::Relu(fc2_->Forward(tape, z));
+  nn::Var<T> u;
+  if (config_.advice_path == AdvicePath::kHead) {
+    out.hidden = rnn_->Unroll(tape, e, h0, steps);
+    u = nn::Relu(fc_inter_->Forward(tape, nn::ConcatCols<T>({out.hidden, m})));
+  } else {
+    out.hidden = rnn_->Unroll(tape, nn::ConcatCols<T>({e, m}), h0, steps);
+    u = out.hidden;
+  }
+  out.q = fc_last2_->Forward(tape, nn::Relu(fc_last0_->Forward(tape, u)));
+  return out;
+}
+
+template <typename T>
+void AgentNetwork<T>::AppendParameters(absl::string_view prefix, nn::ParameterList<T>* out) {
+  fc1_->AppendParameters(nn::JoinName(prefix, "fc1"), out);
+  rnn_->AppendParameters(nn::JoinName(prefix, "rnn"), out);
+  if (att_) att_->AppendParameters(nn::JoinName(prefix, "att"), out);
+  fc2_->AppendParameters(nn::JoinName(prefix, "fc2"), out);
+  if (fc_inter_) fc_inter_->AppendParameters(nn::JoinName(prefix, "fc_inter.0"), out);
+  if (fc_last0_) fc_last0_->AppendParameters(nn::JoinName(prefix, "fc_last.0"), out);
+  if (fc_last2_) fc_last2_->AppendParameters(nn::JoinName(prefix, "fc_last.2"), out);
+}
+
+template void BuildAgentInputs(const AgentInputLayout&, const EpisodeBatch&, nn::Matrix<float>*);
+template void BuildAgentInputs(const AgentInputLayout&, const EpisodeBatch&, nn::Matrix<double>*);
+template void BuildStepInputs(const AgentInputLayout&, const float*, const int32_t*, int,
+                              nn::Matrix<float>*);
+template void BuildStepInputs(const AgentInputLayout&, const float*, const int32_t*, int,
+                              nn::Matrix<double>*);
+template class AgentNetwork<float>;
+template class AgentNetwork<double>;
+
+}  // namespace cadp

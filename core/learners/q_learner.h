@@ -1,0 +1,140 @@
+// QLearner: PyMARL's value-decomposition Q-learner with CADP's pruning loss (design section 2,
+// cadp-reference section 3).
+//
+// One Train call is one gradient step on a batch of episodes (EpisodeBatch, PyMARL's padded
+// layout):
+//   - the online agent unrolls over all T+1 slots (centralized forward; hidden state from zero),
+//     the target agent likewise (no gradient); rows are time-major (t, episode, agent);
+//   - next actions: argmax of the online Q at t+1 over the available actions (double Q; the
+//     target's own argmax without double_q); Q^-_{i,t+1} = target Q at that action;
+//   - Q_tot = mixer(Q_{.,t}(u_t), s_t), Q_tot^- = target_mixer(Q^-_{.,t+1}, s_{t+1}) (IQL: per
+//     agent);
+//   - y_t = r_t + gamma (1 - terminated_t) Q_tot^-_{t+1} (1-step), or the TD(lambda) return
+//     G_t = r_t + gamma (1 - terminated_t) ((1 - lambda) Q_tot^-_{t+1} + lambda G_{t+1}) with
+//     G at an episode's last valid slot = Q_tot^- there (docs/algorithms.md);
+//   - L_TD = sum mask (Q_tot - y)^2 / sum mask, mask_t = filled_t and no terminal step before t
+//     (padding and post-terminal steps drop out; bootstrapping only through non-terminated steps);
+//   - plus pruning_weight * L_prune for CADP agents, L_prune = sum_valid P_{b,t} / N_valid with
+//     P = norm * sum_k sum_i -log(c^k_ii + 1e-8), norm 1/(K N^2) (kMeanEntries, the authors' code)
+//     or 1/K (kSumAgents, the paper's sum_i KL(e_i || c_i)); QPLEX gets it too (unlike the
+//     authors' code, cadp-reference section 6.3), and QPLEX's attention regularizer;
+//   - zero gradients, backward, clip the global gradient norm, Adam or RMSprop step.
+// UpdateTargets() copies agent and mixer into the target networks (the runtime calls it every
+// target_update_interval_episodes episodes).
+//
+// Thread-safety: external synchronization required; a Run's worker thread owns the learner.
+// Snapshot() returns an immutable Policy that any thread may use.
+//
+// Example:
+//   ASSIGN_OR_RETURN(auto learner, QLearner::Create(agent, mixer, learner_config, pruning,
+//                                                   spec, /*seed=*/1));
+//   LearnerStats stats = learner->Train(batch, pruning_on ? pruning.alpha : 0.0);
+//   if (episodes % 200 == 0) learner->UpdateTargets();
+//   std::shared_ptr<const Policy> policy = learner->Snapshot();
+#ifndef CADP_CORE_LEARNERS_Q_LEARNER_H_
+#define CADP_CORE_LEARNERS_Q_LEARNER_H_
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/agents/agent_config.h"
+#include "core/agents/agent_network.h"
+#include "core/agents/policy.h"
+#include "core/envs/environment.h"
+#include "core/learners/episode_batch.h"
+#include "core/learners/learner_config.h"
+#include "core/mixers/mixer.h"
+#include "core/mixers/mixer_config.h"
+#include "core/nn/optim.h"
+#include "core/nn/serialize.h"
+#include "core/nn/tape.h"
+
+namespace cadp {
+
+// What one learner step reports (the metrics schema's names, design section 2).
+struct LearnerStats {
+  double loss = 0;               // td_loss + pruning_weight * pruning_loss (+ QPLEX regularizer)
+  double td_loss = 0;            // L_TD
+  double pruning_loss = 0;       // L_prune (also when pruning_weight is 0; 0 for RNN agents)
+  double mixer_regularizer = 0;  // QPLEX's attention-logit regularizer (else 0)
+  double grad_norm = 0;          // global gradient norm before clipping
+  double td_error_abs = 0;       // sum mask |Q_tot - y| / sum mask
+  double q_taken_mean = 0;       // sum mask Q_tot / sum mask (not divided by N; PyMARL divides)
+  double target_mean = 0;        // sum mask y / sum mask
+  double self_confidence = 0;    // mean c^k_ii over valid transitions, heads and agents (1 for RNN)
+  int64_t train_steps = 0;       // learner steps so far, this one included
+};
+
+// T = float for training; double for gradient checks and the PyTorch oracle.
+template <typename T>
+class BasicQLearner {
+ public:
+  // INVALID_ARGUMENT for an inconsistent configuration (naming the field).
+  static absl::StatusOr<std::unique_ptr<BasicQLearner>> Create(
+      const AgentConfig& agent, const MixerConfig& mixer, const LearnerConfig& learner,
+      const PruningConfig& pruning, const EnvironmentSpec& spec, uint64_t seed);
+  BasicQLearner(const BasicQLearner&) = delete;
+  BasicQLearner& operator=(const BasicQLearner&) = delete;
+
+  // One gradient step. pruning_weight = alpha while pruning, 0 otherwise. The batch must match
+  // the environment spec (a programming error otherwise: aborts).
+  LearnerStats Train(const EpisodeBatch& batch, double pruning_weight);
+  // The loss and its gradients (left in the parameters' grad) without clipping or stepping; for
+  // tests. grad_norm is the unclipped norm.
+  LearnerStats ComputeGradients(const EpisodeBatch& batch, double pruning_weight);
+
+  // target agent and target mixer := agent and mixer.
+  void UpdateTargets();
+  // A fresh immutable copy of the current agent weights.
+  std::shared_ptr<const Policy> Snapshot() const;
+
+  // Parameters, target networks, optimizer state and the step count, under "learner.".
+  void Save(nn::TensorArchive* archive) const;
+  // Restores what Save wrote; the next Train is then bit-identical to the saved learner's.
+  // NOT_FOUND / INVALID_ARGUMENT when the archive lacks an entry or shapes differ (the learner
+  // may then be partly restored: discard it).
+  absl::Status Load(const nn::TensorArchive& archive);
+
+  // agent parameters ("agent.<name>") then mixer parameters ("mixer.<name>").
+  const nn::ParameterList<T>& parameters() const { return params_; }
+  AgentNetwork<T>& agent() { return *agent_; }
+  Mixer<T>* mixer() { return mixer_.get(); }
+  int64_t train_steps() const { return train_steps_; }
+  const EnvironmentSpec& spec() const { return spec_; }
+
+ private:
+  BasicQLearner() = default;
+  void PrepareBatch(const EpisodeBatch& batch);
+  void ComputeTargets(const EpisodeBatch& batch);
+
+  AgentConfig agent_config_;
+  MixerConfig mixer_config_;
+  LearnerConfig config_;
+  PruningConfig pruning_;
+  EnvironmentSpec spec_;
+  std::unique_ptr<AgentNetwork<T>> agent_, target_agent_;
+  std::unique_ptr<Mixer<T>> mixer_, target_mixer_;
+  nn::ParameterList<T> agent_params_, mixer_params_, target_agent_params_, target_mixer_params_;
+  nn::ParameterList<T> params_;
+  std::unique_ptr<nn::Optimizer<T>> optimizer_;
+  int64_t train_steps_ = 0;
+
+  // Per-step buffers, reused (no allocation once warmed up for a batch shape).
+  nn::Tape<T> tape_, target_tape_;
+  nn::Matrix<T> x_, h0_, states_cur_, states_next_, avail_, key_mask_;
+  nn::Matrix<T> mask_, mask_agents_, reward_, terminated_, y_;
+  nn::Matrix<T> target_agent_qs_, target_max_qs_, next_onehot_, cur_onehot_, max_qs_, target_tot_;
+  std::vector<int> actions_idx_, next_actions_, diag_idx_;
+};
+
+using QLearner = BasicQLearner<float>;
+
+extern template class BasicQLearner<float>;
+extern template class BasicQLearner<double>;
+
+}  // namespace cadp
+
+#endif  // CADP_CORE_LEARNERS_Q_LEARNER_H_

@@ -1,0 +1,270 @@
+#include "core/learners/q_learner.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+namespace cadp {
+namespace {
+
+EnvironmentSpec SmallSpec() {
+  EnvironmentSpec s;
+  s.n_agents = 3;
+  s.n_actions = 4;
+  s.obs_size = 5;
+  s.state_size = 9;
+  s.unit_dim = 2;
+  s.episode_limit = 6;
+  return s;
+}
+
+// B random episodes of lengths in [2, T]; the last action of each agent is sometimes unavailable.
+EpisodeBatch RandomBatch(const EnvironmentSpec& spec, int B, int T, uint64_t seed) {
+  Rng rng(seed);
+  EpisodeBatch b;
+  b.batch_size = B;
+  b.max_t = T;
+  b.n_agents = spec.n_agents;
+  b.obs_size = spec.obs_size;
+  b.state_size = spec.state_size;
+  b.n_actions = spec.n_actions;
+  b.Resize();
+  const int N = spec.n_agents, A = spec.n_actions;
+  std::fill(b.obs.begin(), b.obs.end(), 0.0f);
+  std::fill(b.state.begin(), b.state.end(), 0.0f);
+  std::fill(b.avail_actions.begin(), b.avail_actions.end(), 0);
+  std::fill(b.actions.begin(), b.actions.end(), 0);
+  std::fill(b.reward.begin(), b.reward.end(), 0.0f);
+  std::fill(b.terminated.begin(), b.terminated.end(), 0);
+  std::fill(b.filled.begin(), b.filled.end(), 0);
+  for (int e = 0; e < B; ++e) {
+    const int len = e == 0 ? T : 2 + static_cast<int>(rng.UniformInt(T - 1));
+    const bool terminal = e % 2 == 0;
+    for (int t = 0; t <= len; ++t) {
+      for (int k = 0; k < N * spec.obs_size; ++k) {
+        b.obs[(static_cast<size_t>(e) * (T + 1) + t) * N * spec.obs_size + k] =
+            static_cast<float>(rng.Uniform(-1, 1));
+      }
+      for (int k = 0; k < spec.state_size; ++k) {
+        b.state[(static_cast<size_t>(e) * (T + 1) + t) * spec.state_size + k] =
+            static_cast<float>(rng.Uniform(-1, 1));
+      }
+      for (int i = 0; i < N; ++i) {
+        for (int a = 0; a < A; ++a) {
+          b.avail_actions[((static_cast<size_t>(e) * (T + 1) + t) * N + i) * A + a] =
+              (a < A - 1 || rng.Uniform() < 0.5) ? 1 : 0;
+        }
+      }
+    }
+    for (int t = 0; t < len; ++t) {
+      const size_t bt = static_cast<size_t>(e) * T + t;
+      b.filled[bt] = 1;
+      b.reward[bt] = static_cast<float>(rng.Uniform(0, 1));
+      b.terminated[bt] = terminal && t == len - 1;
+      for (int i = 0; i < N; ++i) {
+        int a;
+        do {
+          a = static_cast<int>(rng.UniformInt(A));
+        } while (!b.avail_actions[((static_cast<size_t>(e) * (T + 1) + t) * N + i) * A + a]);
+        b.actions[bt * N + i] = a;
+      }
+    }
+  }
+  return b;
+}
+
+struct Configs {
+  AgentConfig agent;
+  MixerConfig mixer;
+  LearnerConfig learner;
+  PruningConfig pruning;
+};
+
+std::vector<Configs> AllConfigs() {
+  std::vector<Configs> out;
+  for (MixerKind mk : {MixerKind::kNone, MixerKind::kVdn, MixerKind::kQmix, MixerKind::kQplex}) {
+    Configs s;
+    s.agent.hidden_dim = 8;
+    s.agent.attention_heads = 2;
+    s.agent.attention_embed_dim = 4;
+    s.mixer.kind = mk;
+    s.mixer.embed_dim = 6;
+    s.mixer.qplex_attention_embed = 5;
+    s.mixer.qplex_adv_hypernet_embed = 5;
+    out.push_back(s);
+  }
+  out[1].agent.kind = AgentKind::kRnn;
+  out[2].agent.advice_path = AdvicePath::kRecurrent;
+  out[2].learner.td_lambda = 0.6;
+  out[3].pruning.normalization = PruningNormalization::kSumAgents;
+  out[3].agent.mask_dead_agents = true;
+  return out;
+}
+
+TEST(QLearnerTest, CreateRejectsBadConfigs) {
+  Configs s;
+  s.learner.lr = 0;
+  EXPECT_EQ(
+      QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, SmallSpec(), 1).status().code(),
+      absl::StatusCode::kInvalidArgument);
+  Configs q;
+  q.mixer.kind = MixerKind::kQplex;
+  EnvironmentSpec spec = SmallSpec();
+  spec.unit_dim = 0;
+  EXPECT_FALSE(QLearner::Create(q.agent, q.mixer, q.learner, q.pruning, spec, 1).ok());
+}
+
+// The learner's loss is differentiable in every parameter as its gradient says (double, central
+// differences on a sample of entries of every tensor).
+TEST(QLearnerTest, LossGradientsMatchFiniteDifferences) {
+  const EnvironmentSpec spec = SmallSpec();
+  const EpisodeBatch batch = RandomBatch(spec, 3, 4, 5);
+  for (const Configs& s : AllConfigs()) {
+    auto l = BasicQLearner<double>::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 2);
+    ASSERT_TRUE(l.ok()) << l.status();
+    BasicQLearner<double>& learner = **l;
+    learner.ComputeGradients(batch, 0.7);
+    std::vector<nn::MatrixD> grads;
+    for (const auto& p : learner.parameters()) grads.push_back(p.param->grad);
+    Rng pick(9);
+    double worst = 0;
+    std::string where;
+    for (size_t k = 0; k < learner.parameters().size(); ++k) {
+      // QPLEX: the detached advantage term moves under finite differences of everything but
+      // lambda's parameters (the PyTorch oracle checks the rest).
+      if (s.mixer.kind == MixerKind::kQplex &&
+          learner.parameters()[k].name.find("si_weight") == std::string::npos) {
+        continue;
+      }
+      auto* p = learner.parameters()[k].param;
+      for (int sample = 0; sample < 4; ++sample) {
+        const nn::Index e = static_cast<nn::Index>(pick.UniformInt(p->value.size()));
+        double& x = p->value.data()[e];
+        const double saved = x, h = 1e-6;
+        x = saved + h;
+        const double up = learner.ComputeGradients(batch, 0.7).loss;
+        x = saved - h;
+        const double down = learner.ComputeGradients(batch, 0.7).loss;
+        x = saved;
+        const double numeric = (up - down) / (2 * h), analytic = grads[k].data()[e];
+        const double err =
+            std::abs(numeric - analytic) / std::max({1.0, std::abs(numeric), std::abs(analytic)});
+        if (err > worst) {
+          worst = err;
+          where = learner.parameters()[k].name;
+        }
+      }
+    }
+    EXPECT_LT(worst, 1e-6) << where << " mixer " << static_cast<int>(s.mixer.kind);
+  }
+}
+
+// Padding and post-terminal steps do not count: junk written into them changes nothing.
+TEST(QLearnerTest, PaddingIsIgnored) {
+  const EnvironmentSpec spec = SmallSpec();
+  EpisodeBatch batch = RandomBatch(spec, 4, 5, 3);
+  EpisodeBatch junk = batch;
+  const int N = spec.n_agents;
+  for (int e = 0; e < 4; ++e) {
+    for (int t = 0; t < 5; ++t) {
+      const size_t bt = static_cast<size_t>(e) * 5 + t;
+      if (batch.filled[bt]) continue;
+      junk.reward[bt] = 100;
+      for (int i = 0; i < N; ++i) junk.actions[bt * N + i] = 1;
+    }
+  }
+  for (const Configs& s : AllConfigs()) {
+    auto a = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 4);
+    auto b = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 4);
+    ASSERT_TRUE(a.ok() && b.ok());
+    const LearnerStats sa = (*a)->ComputeGradients(batch, 1.0);
+    const LearnerStats sb = (*b)->ComputeGradients(junk, 1.0);
+    EXPECT_EQ(sa.td_loss, sb.td_loss);
+    EXPECT_EQ(sa.pruning_loss, sb.pruning_loss);
+  }
+}
+
+TEST(QLearnerTest, TrainingFitsABatchAndPruningRaisesSelfConfidence) {
+  const EnvironmentSpec spec = SmallSpec();
+  const EpisodeBatch batch = RandomBatch(spec, 4, 5, 8);
+  Configs s = AllConfigs()[2];
+  s.learner.lr = 3e-3;
+  auto l = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 1);
+  ASSERT_TRUE(l.ok());
+  const LearnerStats first = (*l)->Train(batch, 0.0);
+  LearnerStats last;
+  for (int k = 0; k < 200; ++k) last = (*l)->Train(batch, 0.0);
+  EXPECT_LT(last.td_loss, 0.5 * first.td_loss);
+  EXPECT_EQ(last.train_steps, 201);
+  const double before = last.self_confidence;
+  for (int k = 0; k < 300; ++k) last = (*l)->Train(batch, 5.0);
+  EXPECT_GT(last.self_confidence, before);
+  EXPECT_GT(last.self_confidence, 0.9);
+}
+
+TEST(QLearnerTest, UpdateTargetsAndSnapshotCopyTheWeights) {
+  const EnvironmentSpec spec = SmallSpec();
+  const EpisodeBatch batch = RandomBatch(spec, 2, 4, 1);
+  Configs s = AllConfigs()[2];
+  auto l = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 1);
+  ASSERT_TRUE(l.ok());
+  auto before = (*l)->Snapshot();
+  (*l)->Train(batch, 0.5);
+  auto after = (*l)->Snapshot();
+  EXPECT_NE(before->tensors()[0].data, after->tensors()[0].data);
+  EXPECT_EQ(after->tensors()[0].data.size(),
+            static_cast<size_t>((*l)->parameters()[0].param->value.size()));
+  for (nn::Index k = 0; k < (*l)->parameters()[0].param->value.size(); ++k) {
+    EXPECT_EQ(after->tensors()[0].data[k], (*l)->parameters()[0].param->value.data()[k]);
+  }
+  // The target is still the initial network: one more step from a learner whose target was
+  // updated differs.
+  nn::TensorArchive archive;
+  (*l)->Save(&archive);
+  auto twin = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 1);
+  ASSERT_TRUE(twin.ok());
+  ASSERT_TRUE((*twin)->Load(archive).ok());
+  (*twin)->UpdateTargets();
+  EXPECT_NE((*l)->ComputeGradients(batch, 0.5).td_loss,
+            (*twin)->ComputeGradients(batch, 0.5).td_loss);
+}
+
+// Save then Load into a learner of another seed: the next steps are bit-identical.
+TEST(QLearnerTest, SaveLoadContinuesBitIdentically) {
+  const EnvironmentSpec spec = SmallSpec();
+  for (const Configs& base : AllConfigs()) {
+    for (OptimizerKind opt : {OptimizerKind::kAdam, OptimizerKind::kRmsProp}) {
+      Configs s = base;
+      s.learner.optimizer = opt;
+      auto a = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 1);
+      ASSERT_TRUE(a.ok());
+      for (int k = 0; k < 3; ++k) (*a)->Train(RandomBatch(spec, 3, 4, k), 0.5);
+      (*a)->UpdateTargets();
+      (*a)->Train(RandomBatch(spec, 3, 4, 10), 0.5);
+      nn::TensorArchive archive;
+      (*a)->Save(&archive);
+      auto parsed = nn::TensorArchive::Parse(archive.Serialize());
+      ASSERT_TRUE(parsed.ok());
+      auto b = QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 99);
+      ASSERT_TRUE(b.ok());
+      ASSERT_TRUE((*b)->Load(*parsed).ok());
+      for (int k = 0; k < 2; ++k) {
+        const EpisodeBatch batch = RandomBatch(spec, 3, 4, 20 + k);
+        const LearnerStats sa = (*a)->Train(batch, 0.5), sb = (*b)->Train(batch, 0.5);
+        EXPECT_EQ(sa.loss, sb.loss);
+        EXPECT_EQ(sa.grad_norm, sb.grad_norm);
+        EXPECT_EQ(sa.train_steps, sb.train_steps);
+      }
+      for (size_t k = 0; k < (*a)->parameters().size(); ++k) {
+        EXPECT_EQ((*a)->parameters()[k].param->value, (*b)->parameters()[k].param->value);
+      }
+      // A foreign archive is refused.
+      nn::TensorArchive empty;
+      EXPECT_FALSE((*b)->Load(empty).ok());
+    }
+  }
+}
+
+}  // namespace
+}  // namespace cadp

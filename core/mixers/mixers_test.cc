@@ -1,0 +1,154 @@
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "core/mixers/mixer.h"
+#include "core/mixers/qmix.h"
+#include "core/mixers/qplex.h"
+#include "core/nn/gradcheck.h"
+#include "core/nn/ops.h"
+
+namespace cadp {
+namespace {
+
+using nn::MatrixD;
+
+EnvironmentSpec Spec(int n_agents, int n_actions, int state_size, int unit_dim) {
+  EnvironmentSpec s;
+  s.n_agents = n_agents;
+  s.n_actions = n_actions;
+  s.obs_size = 1;
+  s.state_size = state_size;
+  s.unit_dim = unit_dim;
+  return s;
+}
+
+std::vector<std::string> Names(Mixer<double>& m) {
+  std::vector<std::string> out;
+  for (const auto& p : m.NamedParameters()) out.push_back(p.name);
+  return out;
+}
+
+TEST(MixersTest, QmixHasPymarlsNamesAndSizes) {
+  Rng rng(1);
+  MixerConfig c;
+  c.kind = MixerKind::kQmix;
+  // 5m_vs_6m: QMIX mixer parameters 25,377 (cadp-reference section 1.6).
+  auto m = MakeMixer<double>(c, Spec(5, 12, 98, 4), &rng);
+  ASSERT_TRUE(m.ok());
+  const std::vector<std::string> expected = {
+      "hyper_w_1.weight", "hyper_w_1.bias", "hyper_w_final.weight", "hyper_w_final.bias",
+      "hyper_b_1.weight", "hyper_b_1.bias", "V.0.weight",           "V.0.bias",
+      "V.2.weight",       "V.2.bias"};
+  EXPECT_EQ(Names(**m), expected);
+  int64_t n = 0;
+  for (const auto& p : (*m)->NamedParameters()) n += p.param->value.size();
+  EXPECT_EQ(n, 25377);
+  c.hypernet_layers = 2;
+  auto m2 = MakeMixer<double>(c, Spec(5, 12, 98, 4), &rng);
+  ASSERT_TRUE(m2.ok());
+  EXPECT_EQ(Names(**m2)[0], "hyper_w_1.0.weight");
+  EXPECT_EQ(Names(**m2)[2], "hyper_w_1.2.weight");
+}
+
+TEST(MixersTest, VdnSums) {
+  Rng rng(1);
+  MixerConfig c;
+  c.kind = MixerKind::kVdn;
+  auto m = MakeMixer<double>(c, Spec(3, 2, 4, 1), &rng);
+  ASSERT_TRUE(m.ok());
+  nn::Tape<double> tape;
+  MatrixD q(2, 3), s = MatrixD::Zero(2, 4);
+  q << 1, 2, 3, -1, 0.5, 0.25;
+  auto out = (*m)->Forward(tape, {tape.Input(q), tape.Input(s)});
+  EXPECT_DOUBLE_EQ(out.q_tot.value()(0, 0), 6);
+  EXPECT_DOUBLE_EQ(out.q_tot.value()(1, 0), -0.25);
+}
+
+// QMIX is monotonic in every Q_i: dQ_tot/dQ_i >= 0.
+TEST(MixersTest, QmixIsMonotonic) {
+  Rng rng(2);
+  MixerConfig c;
+  auto m = MakeMixer<double>(c, Spec(3, 2, 6, 1), &rng);
+  ASSERT_TRUE(m.ok());
+  MatrixD q = nn::RandomMatrix(20, 3, &rng, -5, 5), s = nn::RandomMatrix(20, 6, &rng);
+  nn::Tape<double> tape;
+  nn::Parameter<double> qp(20, 3, {20, 3});
+  qp.value = q;
+  auto out = (*m)->Forward(tape, {tape.Param(&qp), tape.Input(s)});
+  tape.Backward(nn::Sum(out.q_tot));
+  EXPECT_GE(qp.grad.minCoeff(), 0.0);
+}
+
+void CheckMixerGradients(const MixerConfig& c, const EnvironmentSpec& spec) {
+  Rng rng(3);
+  auto m = MakeMixer<double>(c, spec, &rng);
+  ASSERT_TRUE(m.ok()) << m.status();
+  const int R = 5, N = spec.n_agents, A = spec.n_actions;
+  MatrixD q = nn::RandomMatrix(R, N, &rng), s = nn::RandomMatrix(R, spec.state_size, &rng);
+  MatrixD onehot = MatrixD::Zero(R, N * A), maxq(R, N);
+  for (int r = 0; r < R; ++r) {
+    for (int i = 0; i < N; ++i) {
+      onehot(r, i * A + static_cast<int>(rng.UniformInt(A))) = 1;
+      maxq(r, i) = q(r, i) + rng.Uniform(0, 1);
+    }
+  }
+  // QPLEX's advantage term holds stop_grad(Q_i' - maxQ_i'), which finite differences of Q and of
+  // the w_i(s) parameters would see; there only the lambda (si_weight) parameters are checked
+  // here, and the PyTorch oracle (tests/oracle) checks every gradient with the same detach.
+  const bool qplex = (*m)->needs_actions();
+  nn::ParameterList<double> params;
+  for (const auto& p : (*m)->NamedParameters()) {
+    if (!qplex || p.name.find("si_weight") != std::string::npos) params.push_back(p);
+  }
+  std::vector<MatrixD> inputs;
+  if (!qplex) inputs.push_back(q);
+  auto result = nn::CheckGradients(
+      [&](nn::Tape<double>& tape, const std::vector<nn::Var<double>>& in) {
+        MixerInput<double> mi{qplex ? tape.Input(q) : in[0], tape.Input(s), &onehot, &maxq};
+        auto out = (*m)->Forward(tape, mi);
+        if (!out.regularizer.valid()) return out.q_tot;
+        return nn::ConcatRows<double>({out.q_tot, out.regularizer});
+      },
+      inputs, params);
+  EXPECT_GT(result.checked, 0);
+  EXPECT_LT(result.max_error, 1e-6) << result.where;
+}
+
+TEST(MixersTest, QmixGradientsMatchFiniteDifferences) {
+  MixerConfig c;
+  c.embed_dim = 4;
+  CheckMixerGradients(c, Spec(3, 2, 5, 1));
+  c.hypernet_layers = 2;
+  c.hypernet_embed = 6;
+  CheckMixerGradients(c, Spec(3, 2, 5, 1));
+}
+
+TEST(MixersTest, QplexGradientsMatchFiniteDifferences) {
+  MixerConfig c;
+  c.kind = MixerKind::kQplex;
+  c.embed_dim = 4;
+  c.qplex_attention_embed = 5;
+  c.qplex_attention_heads = 2;
+  c.qplex_adv_hypernet_embed = 4;
+  c.qplex_num_kernel = 2;
+  CheckMixerGradients(c, Spec(3, 2, 8, 2));
+  c.qplex_weighted_head = true;
+  c.qplex_adv_hypernet_layers = 2;
+  CheckMixerGradients(c, Spec(3, 2, 8, 2));
+  c.qplex_weights = QplexWeights::kGeneral;
+  c.qplex_adv_hypernet_layers = 3;
+  CheckMixerGradients(c, Spec(3, 2, 8, 2));
+}
+
+TEST(MixersTest, QplexNeedsUnitDim) {
+  Rng rng(1);
+  MixerConfig c;
+  c.kind = MixerKind::kQplex;
+  auto m = MakeMixer<double>(c, Spec(3, 2, 8, 0), &rng);
+  EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace cadp
