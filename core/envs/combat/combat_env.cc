@@ -22,6 +22,7 @@ constexpr float kBeamHalfLength = 1.4f;  // colossus beam: 2.8 x 0.3 across the 
 constexpr float kBeamHalfWidth = 0.15f;
 constexpr uint16_t kUnreached = 0xFFFF;
 constexpr int kMaxFlowFields = 16;
+constexpr int kEndOfStepPasses = 8;
 
 float Len(float dx, float dy) { return std::sqrt(dx * dx + dy * dy); }
 
@@ -349,7 +350,7 @@ void CombatEnv::DoReset() {
         e.move_y = attack_point_y_;
         break;
       case EnemyOrder::kAttackAllies:
-        e.target = NearestTarget(n_agents_ + k, 1e9f, false, false);
+        e.target = NearestTarget(n_agents_ + k, 1e9f, false);
         e.forced_target = e.target >= 0;
         break;
       case EnemyOrder::kNone:
@@ -665,21 +666,24 @@ void CombatEnv::Fire(int attacker, int target) {
   Damage(attacker, t, HitDamage(s, t), s.hits);
 }
 
-int CombatEnv::NearestTarget(int index, float max_edge_distance, bool allies_of_unit,
-                             bool scan) const {
-  // allies_of_unit: search the unit's own team (healers); otherwise the opposing team. With scan,
-  // the distance runs from the scanner's centre to the candidate's edge (SMAClite's model of SC2
+int CombatEnv::NearestTarget(int index, float max_edge_distance, bool scan) const {
+  // The nearest opposing unit that `index` can hit within max_edge_distance. With scan, the
+  // distance runs from the scanner's centre to the candidate's edge (SMAClite's model of SC2
   // target acquisition); otherwise edge to edge (weapon range).
   const Unit& u = units_[index];
+  const int first = u.ally ? n_agents_ : 0, last = u.ally ? n_units_ : n_agents_;
+  const float own = scan ? 0.0f : u.stats->radius;
   int best = -1;
-  float best_d = 1e30f;
-  for (int i = 0; i < n_units_; ++i) {
+  float best_d = max_edge_distance;
+  for (int i = first; i < last; ++i) {
     const Unit& v = units_[i];
-    if (!v.alive || i == index) continue;
-    if ((v.ally == u.ally) != allies_of_unit) continue;
-    if (!allies_of_unit && !CanHit(u, v)) continue;
-    const float d = EdgeDist(u, v) + (scan ? u.stats->radius : 0.0f);
-    if (d <= max_edge_distance && d < best_d) best_d = d, best = i;
+    if (!v.alive || !CanHit(u, v)) continue;
+    const float reach = best_d + own + v.stats->radius;  // centre distance that would qualify
+    const float dx = v.x - u.x, dy = v.y - u.y;
+    const float d2 = dx * dx + dy * dy;
+    if (d2 > reach * reach) continue;
+    const float d = std::sqrt(d2) - own - v.stats->radius;
+    if (best < 0 ? d <= best_d : d < best_d) best_d = d, best = i;
   }
   return best;
 }
@@ -723,7 +727,7 @@ void CombatEnv::EnemyAi(int index) {
     if (u.target >= 0) return;  // an attack order on a unit: chase it until it dies
     u.forced_target = false;
     if (scenario_.enemy_order == EnemyOrder::kAttackAllies) {
-      u.target = NearestTarget(index, 1e9f, false, false);
+      u.target = NearestTarget(index, 1e9f, false);
       u.forced_target = u.target >= 0;
       return;
     }
@@ -736,13 +740,13 @@ void CombatEnv::EnemyAi(int index) {
     if (d <= u.stats->range) return;
     if (d + u.stats->radius <= scan + kLeash || attacks_me) {
       // Chasing: switch to another target already within weapon range (SC2 re-targets).
-      const int near = NearestTarget(index, u.stats->range, false, false);
+      const int near = NearestTarget(index, u.stats->range, false);
       if (near >= 0) u.target = near;
       return;
     }
     u.target = -1;
   }
-  u.target = NearestTarget(index, scan, false, true);
+  u.target = NearestTarget(index, scan, true);
   if (u.target < 0 && u.last_attacker >= 0) {
     const Unit& a = units_[u.last_attacker];
     if (a.alive && CanHit(u, a)) u.target = u.last_attacker;  // respond to an attack
@@ -826,7 +830,8 @@ void CombatEnv::Tick() {
     if (units_[i].alive) ActOrder(i, alive_at_start_[i]);
   }
   UpdateAlive();
-  ResolveOverlaps(1);
+  // Separation every other tick (units move at most 0.18 per tick); a step ends with full passes.
+  if (ticks_ % 2 == 1) ResolveOverlaps(1);
   ++ticks_;
 }
 
@@ -998,7 +1003,7 @@ StepResult CombatEnv::DoStep(absl::Span<const int32_t> actions) {
     }
   }
   for (int t = 0; t < kTicksPerStep; ++t) Tick();
-  ResolveOverlaps(8);
+  ResolveOverlaps(kEndOfStepPasses);
   const int end = GameEnd();
   StepResult r;
   r.reward = ComputeReward(end);

@@ -170,7 +170,7 @@ class CombatEnv final : public Environment {
   void Tick();
   void EnemyAi(int index);
   void HealerAi(int index);
-  int NearestTarget(int index, float max_edge_distance, bool allies_of_unit, bool scan) const;
+  int NearestTarget(int index, float max_edge_distance, bool scan) const;
   void ActOrder(int index, bool alive_at_tick_start);
   void MoveToward(int index, float gx, float gy, float max_dist);
   void TryMove(Unit& u, float dx, float dy, const PathingGrid* grid);
