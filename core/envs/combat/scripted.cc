@@ -1,6 +1,8 @@
 #include "core/envs/combat/scripted.h"
 
 #include <cmath>
+#include <optional>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "core/envs/combat/combat_env.h"
@@ -183,6 +185,28 @@ absl::StatusOr<ScriptResult> PlayScriptedEpisodes(absl::string_view scenario,
                                                   uint64_t seed) {
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnvironment(scenario, options, seed));
   return PlayScriptedEpisodes(*env, policy, episodes, seed);
+}
+
+absl::StatusOr<std::vector<Frame>> RecordScriptedEpisode(Environment& env, absl::string_view policy,
+                                                         uint64_t seed) {
+  ASSIGN_OR_RETURN(ScriptedPolicy p, ParseScriptedPolicy(policy));
+  env.Reset(seed);
+  std::vector<Frame> frames;
+  std::optional<Frame> first = env.CurrentFrame();
+  if (!first.has_value()) {
+    return absl::InvalidArgumentError("this environment has no frames (not a combat scenario)");
+  }
+  frames.push_back(std::move(*first));
+  Rng rng = Rng(seed).Fork(0x5C41);
+  std::vector<int32_t> actions(env.spec().n_agents);
+  bool done = false;
+  while (!done) {
+    RETURN_IF_ERROR(ScriptedActionsInto(env, p, rng, absl::MakeSpan(actions)));
+    ASSIGN_OR_RETURN(StepResult step, env.Step(actions));
+    frames.push_back(*env.CurrentFrame());
+    done = step.terminated || step.truncated;
+  }
+  return frames;
 }
 
 }  // namespace cadp::combat

@@ -74,6 +74,13 @@ absl::StatusOr<ScriptResult> PlayScriptedEpisodes(absl::string_view scenario,
                                                   absl::string_view policy, int episodes,
                                                   uint64_t seed);
 
+// Plays one episode of `policy` on `env` from Reset(seed) and returns its frames: the frame after
+// the reset, then one after every step (CurrentFrame()). INVALID_ARGUMENT for an environment
+// without frames or an unknown policy.
+//   ASSIGN_OR_RETURN(std::vector<Frame> frames, RecordScriptedEpisode(*env, "focus-fire", 7));
+absl::StatusOr<std::vector<Frame>> RecordScriptedEpisode(Environment& env, absl::string_view policy,
+                                                         uint64_t seed);
+
 }  // namespace cadp::combat
 
 #endif  // CADP_CORE_ENVS_COMBAT_SCRIPTED_H_

@@ -62,5 +62,25 @@ TEST(ScriptedTest, FocusFireNeedsACombatEnvironment) {
   EXPECT_TRUE(ScriptedActions(**env, "random", rng).ok());
 }
 
+TEST(ScriptedTest, RecordsOneFramePerStepOfAnEpisode) {
+  auto env = MakeEnvironment("combat/3m", EnvironmentOptions(), 1);
+  ASSERT_TRUE(env.ok());
+  auto frames = RecordScriptedEpisode(**env, "focus-fire", 3);
+  ASSERT_TRUE(frames.ok()) << frames.status();
+  ASSERT_GE(frames->size(), 2u);
+  EXPECT_EQ(frames->front().episode_step, 0);
+  EXPECT_EQ(static_cast<int>(frames->size()) - 1, frames->back().episode_step);
+  EXPECT_EQ(frames->front().units.size(), 6u);
+  bool someone_attacked = false;
+  for (const Frame& f : *frames) {
+    for (const UnitFrame& u : f.units) someone_attacked = someone_attacked || u.target >= 0;
+  }
+  EXPECT_TRUE(someone_attacked);
+  auto matrix = MakeEnvironment("matrix/climbing", EnvironmentOptions(), 1);
+  ASSERT_TRUE(matrix.ok());
+  EXPECT_EQ(RecordScriptedEpisode(**matrix, "random", 1).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace cadp::combat
