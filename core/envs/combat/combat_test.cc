@@ -640,5 +640,28 @@ TEST(CombatRewardTest, SparseAndNegativeRewards) {
   EXPECT_FLOAT_EQ(r->reward, -0.5f * taken);
 }
 
+TEST(CombatTest, EveryScenarioStartsOnPathableCellsWithoutOverlap) {
+  for (const CombatScenario& scenario : CombatScenarios()) {
+    SCOPED_TRACE(scenario.name);
+    auto env = MakeCombatEnv(scenario, EnvironmentOptions(), 1);
+    ASSERT_TRUE(env.ok());
+    for (int episode = 0; episode < 2; ++episode) {
+      (*env)->Reset();
+      auto units = (*env)->units();
+      for (size_t i = 0; i < units.size(); ++i) {
+        EXPECT_TRUE((*env)->PathableFor(i, units[i].x, units[i].y)) << units[i].stats->name;
+        for (size_t j = i + 1; j < units.size(); ++j) {
+          const Unit &a = units[i], &b = units[j];
+          if (a.stats->air != b.stats->air || a.stats->cliff_walker != b.stats->cliff_walker) {
+            continue;
+          }
+          const float rr = a.stats->radius + b.stats->radius;
+          EXPECT_GT(std::hypot(a.x - b.x, a.y - b.y), 0.9f * rr) << i << " " << j;
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace cadp::combat
