@@ -10,3 +10,10 @@ if(CADP_BUILD_TESTS)
             LIBS cadp_learners cadp_envs
             LABELS learners)
 endif()
+
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME matrix_game_learning_test
+            SOURCES matrix_game_test.cc
+            LIBS cadp_learners cadp_envs
+            LABELS learning)
+endif()

@@ -289,7 +289,7 @@ void BasicQLearner<T>::ComputeTargets(const EpisodeBatch& batch) {
 template <typename T>
 LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, double pruning_weight) {
   PrepareBatch(batch);
-  const int B = batch.batch_size, Tm = batch.max_t, N = spec_.n_agents, A = spec_.n_actions;
+  const int B = batch.batch_size, Tm = batch.max_t, N = spec_.n_agents;
   const Index TB = static_cast<Index>(Tm) * B, BN = static_cast<Index>(B) * N;
   // Online pass first: double Q reads its argmax at t+1.
   tape_.Reset();
@@ -308,18 +308,12 @@ LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, doubl
                                  static_cast<Index>(N));
   nn::Var<T> q_tot = taken;
   nn::Var<T> regularizer;
-  const bool qplex = mixer_ && mixer_->needs_actions();
   if (mixer_) {
     MixerInput<T> in;
     in.agent_qs = taken;
     in.states = tape_.InputRef(&states_cur_);
-    if (qplex) {
-      cur_onehot_.setZero(TB, static_cast<Index>(N) * A);
-      max_qs_.resize(TB, N);
-      for (Index r = 0; r < TB * N; ++r) {
-        cur_onehot_(r / N, (r % N) * A + actions_idx_[r]) = T(1);
-        max_qs_(r / N, r % N) = q(r, ArgmaxAvail(q, avail_, r));
-      }
+    if (mixer_->needs_actions()) {
+      FillTakenActionInputs(q, TB);
       in.actions_onehot = &cur_onehot_;
       in.max_agent_qs = &max_qs_;
     }
@@ -388,6 +382,55 @@ LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, doubl
   }
   stats.train_steps = train_steps_;
   return stats;
+}
+
+template <typename T>
+void BasicQLearner<T>::FillTakenActionInputs(const nn::Matrix<T>& q, Index transitions) {
+  const int N = spec_.n_agents, A = spec_.n_actions;
+  cur_onehot_.setZero(transitions, static_cast<Index>(N) * A);
+  max_qs_.resize(transitions, N);
+  for (Index r = 0; r < transitions * N; ++r) {
+    cur_onehot_(r / N, (r % N) * A + actions_idx_[r]) = T(1);
+    max_qs_(r / N, r % N) = q(r, ArgmaxAvail(q, avail_, r));
+  }
+}
+
+template <typename T>
+std::vector<double> BasicQLearner<T>::MixedQValues(const EpisodeBatch& batch) {
+  PrepareBatch(batch);
+  const int B = batch.batch_size, Tm = batch.max_t, N = spec_.n_agents;
+  const Index TB = static_cast<Index>(Tm) * B;
+  tape_.Reset();
+  tape_.set_grad_enabled(false);
+  auto out =
+      agent_->Forward(tape_, tape_.InputRef(&x_), tape_.InputRef(&h0_), Tm + 1, B,
+                      ExecutionMode::kCentralized, key_mask_.size() > 0 ? &key_mask_ : nullptr);
+  const nn::Matrix<T>& q = out.q.value();
+  nn::Var<T> taken = nn::Reshape(nn::GatherCols(nn::SliceRows(out.q, 0, TB * N), actions_idx_), TB,
+                                 static_cast<Index>(N));
+  nn::Matrix<T> tot;
+  if (mixer_) {
+    MixerInput<T> in;
+    in.agent_qs = taken;
+    in.states = tape_.InputRef(&states_cur_);
+    if (mixer_->needs_actions()) {
+      FillTakenActionInputs(q, TB);
+      in.actions_onehot = &cur_onehot_;
+      in.max_agent_qs = &max_qs_;
+    }
+    tot = mixer_->Forward(tape_, in).q_tot.value();
+  } else {
+    tot = taken.value().rowwise().sum();
+  }
+  tape_.set_grad_enabled(true);
+  std::vector<double> values(static_cast<size_t>(TB));
+  for (int b = 0; b < B; ++b) {
+    for (int t = 0; t < Tm; ++t) {
+      values[static_cast<size_t>(b) * Tm + t] =
+          static_cast<double>(tot(static_cast<Index>(t) * B + b, 0));
+    }
+  }
+  return values;
 }
 
 template <typename T>

@@ -86,6 +86,10 @@ class BasicQLearner {
   // tests. grad_norm is the unclipped norm.
   LearnerStats ComputeGradients(const EpisodeBatch& batch, double pruning_weight);
 
+  // Q_tot of the batch's taken actions under the current (online) networks, [B*T] episode-major
+  // (row b*T + t; padding included); IQL gives sum_i Q_i. No gradient; for tests and tools.
+  std::vector<double> MixedQValues(const EpisodeBatch& batch);
+
   // target agent and target mixer := agent and mixer.
   void UpdateTargets();
   // A fresh immutable copy of the current agent weights.
@@ -109,6 +113,8 @@ class BasicQLearner {
   BasicQLearner() = default;
   void PrepareBatch(const EpisodeBatch& batch);
   void ComputeTargets(const EpisodeBatch& batch);
+  // QPLEX's inputs for the taken actions: one-hot joint action and max_a Q_i (detached).
+  void FillTakenActionInputs(const nn::Matrix<T>& q, nn::Index transitions);
 
   AgentConfig agent_config_;
   MixerConfig mixer_config_;
