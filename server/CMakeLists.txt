@@ -3,10 +3,12 @@ add_library(cadp_server_lib
   convert.cc
   environment_pool.cc
   environment_service.cc
-  pending_services.cc
+  policy_service.cc
+  run_manager.cc
   server.cc
+  training_service.cc
 )
-target_link_libraries(cadp_server_lib PUBLIC cadp_envs cadp_api gRPC::grpc++
+target_link_libraries(cadp_server_lib PUBLIC cadp_runtime cadp_envs cadp_api gRPC::grpc++
                       gRPC::grpc++_reflection absl::flat_hash_set)
 cadp_warnings(cadp_server_lib)
 

@@ -162,6 +162,7 @@ absl::StatusOr<EnvironmentBatchData> EnvironmentPool::Reset(absl::Span<const std
       h.env->Reset(seeds[i]);
     }
     h.episode_return = 0;
+    h.resets++;
     h.frames.clear();
     RecordFrame(h);
     WriteRow(*h.env, i, out);

@@ -59,6 +59,9 @@ struct EnvironmentHandle {
   EnvironmentCounters counters ABSL_GUARDED_BY(mu);
   double episode_return ABSL_GUARDED_BY(mu) = 0;
   std::vector<Frame> frames ABSL_GUARDED_BY(mu);  // the current (or last) episode
+  // Counts resets, so per-episode state kept elsewhere (a policy's recurrent state) can tell
+  // that a new episode began.
+  uint64_t resets ABSL_GUARDED_BY(mu) = 0;
 };
 
 // A snapshot of one environment for listings.

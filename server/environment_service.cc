@@ -8,22 +8,10 @@
 #include "core/util/status_macros.h"
 #include "server/convert.h"
 #include "server/grpc_status.h"
+#include "server/handler.h"
 
 namespace cadp {
 namespace {
-
-// Runs `body` unless the server is draining, and finishes the call with its status.
-template <typename Body>
-grpc::ServerUnaryReactor* Handle(grpc::CallbackServerContext* ctx,
-                                 const std::atomic<bool>* draining, Body body) {
-  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-  if (draining->load()) {
-    reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
-  } else {
-    reactor->Finish(ToGrpcStatus(body()));
-  }
-  return reactor;
-}
 
 std::vector<std::string> Ids(const google::protobuf::RepeatedPtrField<std::string>& ids) {
   return {ids.begin(), ids.end()};

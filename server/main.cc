@@ -26,6 +26,8 @@ ABSL_FLAG(int, max_environments, 1024,
           "Most environments open at once (RESOURCE_EXHAUSTED beyond).");
 ABSL_FLAG(int, max_message_bytes, 64 << 20, "Largest request or response in bytes.");
 ABSL_FLAG(std::string, log_level, "info", "debug, info, warning or error.");
+ABSL_FLAG(int, max_runs, 4, "Most training runs running at once (RESOURCE_EXHAUSTED beyond).");
+ABSL_FLAG(double, session_ttl_s, 600, "Seconds after which an idle PolicyService session expires.");
 ABSL_FLAG(
     double, shutdown_grace_s, 5.0,
     "Seconds calls in flight may take to finish after SIGTERM (keep under docker stop's 10).");
@@ -54,6 +56,8 @@ int main(int argc, char** argv) {
   options.max_environments = absl::GetFlag(FLAGS_max_environments);
   options.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
   options.shutdown_grace = absl::Seconds(absl::GetFlag(FLAGS_shutdown_grace_s));
+  options.max_runs = absl::GetFlag(FLAGS_max_runs);
+  options.session_ttl = absl::Seconds(absl::GetFlag(FLAGS_session_ttl_s));
   auto server = cadp::CadpServer::Start(options);
   if (!server.ok()) {
     std::cerr << "cadp-server: " << server.status().message() << "\n";

@@ -11,16 +11,20 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/environment_service.h"
-#include "server/pending_services.h"
+#include "server/policy_service.h"
+#include "server/training_service.h"
 
 namespace cadp {
 
 struct CadpServer::Services {
-  Services(EnvironmentPool* pool, const std::atomic<bool>* draining)
-      : environment(pool, draining) {}
+  Services(EnvironmentPool* pool, RunManager* runs, const std::atomic<bool>* draining,
+           absl::Duration session_ttl)
+      : environment(pool, draining),
+        policy(runs, pool, draining, session_ttl),
+        training(runs, draining) {}
   EnvironmentServiceImpl environment;
-  PendingPolicyService policy;
-  PendingTrainingService training;
+  PolicyServiceImpl policy;
+  TrainingServiceImpl training;
 };
 
 absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOptions& options) {
@@ -48,7 +52,11 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   std::unique_ptr<CadpServer> server(new CadpServer());
   server->options_ = options;
   server->pool_ = std::make_unique<EnvironmentPool>(options.max_environments);
-  server->services_ = std::make_unique<Services>(server->pool_.get(), &server->draining_);
+  if (options.max_runs < 1) return absl::InvalidArgumentError("--max_runs must be at least 1");
+  server->runs_ = std::make_unique<RunManager>(options.data_dir, options.max_runs);
+  server->runs_->LoadExisting();
+  server->services_ = std::make_unique<Services>(server->pool_.get(), server->runs_.get(),
+                                                 &server->draining_, options.session_ttl);
 
   // Touch the compiled-in health descriptors: that links them into the binary, so reflection can
   // describe grpc.health.v1.Health (the default health service alone cannot; grpc#36665).
@@ -83,6 +91,7 @@ void CadpServer::Shutdown() {
   CADP_LOG(INFO) << "draining: health NOT_SERVING, new calls UNAVAILABLE, grace "
                  << absl::FormatDuration(options_.shutdown_grace);
   server_->GetHealthCheckService()->SetServingStatus(false);
+  runs_->PauseAll();  // each running run writes a checkpoint and is marked paused
   server_->Shutdown(absl::ToChronoTime(absl::Now() + options_.shutdown_grace));
 }
 

@@ -1,6 +1,8 @@
 // CadpServer: the gRPC server process's services, health and reflection, and graceful shutdown.
 //
-// Start() binds the address, registers EnvironmentService, PolicyService and TrainingService,
+// Start() opens the runs stored in the data dir (runs that were running come back paused at
+// their latest checkpoint), binds the address, registers EnvironmentService, PolicyService and
+// TrainingService,
 // the gRPC health service (SERVING once started, NOT_SERVING while draining) and server reflection
 // (v1alpha, what Debian's gRPC 1.51 serves; buf curl falls back to it).
 // Shutdown() may be called from any thread except a gRPC handler or a signal handler (main.cc
@@ -20,6 +22,7 @@
 #include "absl/time/time.h"
 #include "grpcpp/server.h"
 #include "server/environment_pool.h"
+#include "server/run_manager.h"
 
 namespace cadp {
 
@@ -32,6 +35,10 @@ struct ServerOptions {
   int max_message_bytes = 64 << 20;
   // How long Shutdown() lets calls in flight finish before cancelling them.
   absl::Duration shutdown_grace = absl::Seconds(5);
+  // Most training runs RUNNING at once.
+  int max_runs = 4;
+  // Client sessions of PolicyService.Act idle this long expire.
+  absl::Duration session_ttl = absl::Minutes(10);
 };
 
 class CadpServer {
@@ -47,8 +54,8 @@ class CadpServer {
   // The bound address with the actual port.
   const std::string& address() const { return address_; }
 
-  // Health NOT_SERVING, new calls UNAVAILABLE, then gRPC shutdown with the grace deadline.
-  // Idempotent.
+  // Health NOT_SERVING, new calls UNAVAILABLE, every running run checkpointed and paused, then
+  // gRPC shutdown with the grace deadline. Idempotent.
   void Shutdown();
   // Blocks until the server has shut down.
   void Wait();
@@ -61,6 +68,7 @@ class CadpServer {
   std::string address_;
   std::atomic<bool> draining_{false};
   std::unique_ptr<EnvironmentPool> pool_;
+  std::unique_ptr<RunManager> runs_;
   std::unique_ptr<Services> services_;
   std::unique_ptr<grpc::Server> server_;
 };

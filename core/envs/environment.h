@@ -120,6 +120,10 @@ class Environment {
   std::vector<float> State() const;
   std::vector<uint8_t> AvailActions() const;
 
+  // The random stream's state, so a training run's checkpoint can continue the same episodes.
+  Rng::State random_state() const { return rng_.state(); }
+  void set_random_state(const Rng::State& state) { rng_.set_state(state); }
+
   bool needs_reset() const { return needs_reset_; }
   int episode_step() const { return episode_step_; }
 

@@ -1,0 +1,236 @@
+// The PyTorch oracle for the whole CADP agent (both advice paths, both modes), the QMIX and QPLEX
+// mixers and one learner loss: tests/oracle/learner_oracle.py (Debian's python3-torch, float64)
+// writes fixed weights, a padded batch, Q-values, confidences, losses and every parameter's
+// gradient; the double instantiation must match to 1e-9 relative to each tensor's scale. Without
+// torch these tests fail; they never skip.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+
+#include "core/agents/agent_network.h"
+#include "core/learners/q_learner.h"
+
+#ifndef CADP_LEARNER_ORACLE_FIXTURE
+#error "CADP_LEARNER_ORACLE_FIXTURE must name the fixture file"
+#endif
+
+namespace cadp {
+namespace {
+
+using nn::Index;
+using nn::MatrixD;
+
+constexpr int kB = 3, kT = 4, kN = 3, kA = 4, kO = 5, kS = 8, kK = 2;
+
+std::map<std::string, MatrixD> ReadFixture(std::string* error) {
+  std::map<std::string, MatrixD> out;
+  const std::string path = CADP_LEARNER_ORACLE_FIXTURE;
+  if (!std::ifstream(path).good()) {
+    const std::string cmd = std::string(CADP_LEARNER_ORACLE_PYTHON) + " " +
+                            CADP_LEARNER_ORACLE_SCRIPT + " --out " + path;
+    if (std::system(cmd.c_str()) != 0) {
+      *error = "the PyTorch oracle failed (is python3-torch installed?): " + cmd;
+      return out;
+    }
+  }
+  std::ifstream in(path);
+  std::string header, values;
+  while (std::getline(in, header) && std::getline(in, values)) {
+    std::istringstream h(header), v(values);
+    std::string word, name;
+    Index rows = 0, cols = 0;
+    h >> word >> name >> rows >> cols;
+    MatrixD m(rows, cols);
+    for (Index k = 0; k < m.size(); ++k) v >> m.data()[k];
+    if (word != "tensor" || !v) {
+      *error = "malformed fixture record " + header;
+      return out;
+    }
+    out[name] = m;
+  }
+  if (out.empty()) *error = "no tensors in " + path;
+  return out;
+}
+
+const std::map<std::string, MatrixD>& Fixture() {
+  static const auto* fixture = [] {
+    std::string error;
+    auto* f = new std::map<std::string, MatrixD>(ReadFixture(&error));
+    if (!error.empty()) ADD_FAILURE() << error;
+    return f;
+  }();
+  return *fixture;
+}
+
+const MatrixD& At(const std::string& name) {
+  static const MatrixD empty;
+  auto it = Fixture().find(name);
+  if (it == Fixture().end()) {
+    ADD_FAILURE() << "fixture has no tensor " << name;
+    return empty;
+  }
+  return it->second;
+}
+
+// max |got - want| relative to want's largest magnitude.
+double RelativeError(const MatrixD& got, const MatrixD& want) {
+  if (got.rows() != want.rows() || got.cols() != want.cols()) return 1e30;
+  const double scale = std::max(want.cwiseAbs().maxCoeff(), 1e-300);
+  return (got - want).cwiseAbs().maxCoeff() / scale;
+}
+
+EnvironmentSpec Spec() {
+  EnvironmentSpec s;
+  s.n_agents = kN;
+  s.n_actions = kA;
+  s.obs_size = kO;
+  s.state_size = kS;
+  s.unit_dim = 2;
+  s.episode_limit = kT;
+  return s;
+}
+
+EpisodeBatch Batch() {
+  EpisodeBatch b;
+  b.batch_size = kB;
+  b.max_t = kT;
+  b.n_agents = kN;
+  b.obs_size = kO;
+  b.state_size = kS;
+  b.n_actions = kA;
+  b.Resize();
+  auto copy = [](const MatrixD& m, auto* out) {
+    out->resize(m.size());
+    for (Index k = 0; k < m.size(); ++k) {
+      (*out)[k] = static_cast<typename std::decay_t<decltype(*out)>::value_type>(m.data()[k]);
+    }
+  };
+  copy(At("batch.obs"), &b.obs);
+  copy(At("batch.state"), &b.state);
+  copy(At("batch.avail"), &b.avail_actions);
+  copy(At("batch.actions"), &b.actions);
+  copy(At("batch.reward"), &b.reward);
+  copy(At("batch.terminated"), &b.terminated);
+  copy(At("batch.filled"), &b.filled);
+  return b;
+}
+
+AgentConfig Agent(AdvicePath path) {
+  AgentConfig c;
+  c.kind = AgentKind::kCadp;
+  c.advice_path = path;
+  c.hidden_dim = 8;
+  c.attention_heads = kK;
+  c.attention_embed_dim = 4;
+  return c;
+}
+
+void SetParameters(const nn::ParameterList<double>& params, const std::string& prefix) {
+  for (const auto& p : params) {
+    const MatrixD& v = At(prefix + p.name);
+    ASSERT_EQ(v.size(), p.param->value.size()) << p.name;
+    p.param->value = Eigen::Map<const MatrixD>(v.data(), p.param->value.rows(),
+                                               p.param->value.cols());
+  }
+}
+
+// Batch-major (b, t, ...) fixture rows to the learner's time-major (t, b, ...) rows.
+MatrixD ToTimeMajor(const MatrixD& m, int per_slot) {
+  MatrixD out(m.rows(), m.cols());
+  for (int b = 0; b < kB; ++b) {
+    for (int t = 0; t <= kT; ++t) {
+      out.middleRows((static_cast<Index>(t) * kB + b) * per_slot, per_slot) =
+          m.middleRows((static_cast<Index>(b) * (kT + 1) + t) * per_slot, per_slot);
+    }
+  }
+  return out;
+}
+
+TEST(LearnerOracleTest, CadpAgentForwardMatchesPyTorch) {
+  const EpisodeBatch batch = Batch();
+  for (AdvicePath path : {AdvicePath::kHead, AdvicePath::kRecurrent}) {
+    const std::string key = path == AdvicePath::kHead ? "agent_head." : "agent_recurrent.";
+    Rng rng(1);
+    AgentNetwork<double> net(Agent(path), kN, kA, kO, &rng);
+    SetParameters(net.NamedParameters(), key);
+    MatrixD x;
+    BuildAgentInputs(net.layout(), batch, &x);
+    for (ExecutionMode mode : {ExecutionMode::kCentralized, ExecutionMode::kDecentralized}) {
+      nn::Tape<double> tape;
+      auto out = net.Forward(tape, tape.Input(x), tape.Input(MatrixD::Zero(kB * kN, 8)), kT + 1,
+                             kB, mode);
+      const bool c = mode == ExecutionMode::kCentralized;
+      EXPECT_LT(RelativeError(out.q.value(),
+                              ToTimeMajor(At(key + (c ? "q_centralized" : "q_decentralized")), kN)),
+                1e-9)
+          << key << (c ? "centralized" : "decentralized");
+      if (c) {
+        EXPECT_LT(RelativeError(out.confidence.value(), ToTimeMajor(At(key + "confidence"), kK * kN)),
+                  1e-9)
+            << key;
+      }
+    }
+  }
+}
+
+struct LearnerCase {
+  std::string key;
+  AdvicePath path;
+  MixerConfig mixer;
+  PruningNormalization normalization;
+};
+
+TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
+  std::vector<LearnerCase> cases(3);
+  cases[0].key = "qmix";
+  cases[0].path = AdvicePath::kHead;
+  cases[0].normalization = PruningNormalization::kMeanEntries;
+  cases[1].key = "qmix2";
+  cases[1].path = AdvicePath::kRecurrent;
+  cases[1].mixer.hypernet_layers = 2;
+  cases[1].normalization = PruningNormalization::kSumAgents;
+  cases[2].key = "qplex";
+  cases[2].path = AdvicePath::kHead;
+  cases[2].mixer.kind = MixerKind::kQplex;
+  cases[2].mixer.qplex_attention_heads = 2;
+  cases[2].mixer.qplex_num_kernel = 2;
+  cases[2].normalization = PruningNormalization::kMeanEntries;
+  for (auto& c : cases) {
+    c.mixer.embed_dim = 6;
+    c.mixer.hypernet_embed = 5;
+    c.mixer.qplex_attention_embed = 5;
+  }
+  const EpisodeBatch batch = Batch();
+  for (const LearnerCase& c : cases) {
+    LearnerConfig learner;
+    PruningConfig pruning;
+    pruning.normalization = c.normalization;
+    auto l = BasicQLearner<double>::Create(Agent(c.path), c.mixer, learner, pruning, Spec(), 1);
+    ASSERT_TRUE(l.ok()) << l.status();
+    SetParameters((*l)->parameters(), c.key + ".");
+    (*l)->UpdateTargets();
+    const LearnerStats stats = (*l)->ComputeGradients(batch, 0.7);
+    EXPECT_LT(std::abs(stats.loss - At(c.key + ".loss")(0, 0)) / std::abs(stats.loss), 1e-9)
+        << c.key << " loss " << stats.loss << " vs " << At(c.key + ".loss")(0, 0);
+    EXPECT_LT(std::abs(stats.td_loss - At(c.key + ".td_loss")(0, 0)) / std::abs(stats.td_loss),
+              1e-9)
+        << c.key;
+    EXPECT_LT(std::abs(stats.pruning_loss - At(c.key + ".pruning_loss")(0, 0)) /
+                  std::abs(stats.pruning_loss),
+              1e-9)
+        << c.key;
+    for (const auto& p : (*l)->parameters()) {
+      const MatrixD& want = At(c.key + ".grad." + p.name);
+      const MatrixD got = Eigen::Map<const MatrixD>(p.param->grad.data(), want.rows(), want.cols());
+      EXPECT_LT(RelativeError(got, want), 1e-9) << c.key << " d/d " << p.name;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace cadp

@@ -1,0 +1,21 @@
+# The training runtime: replay buffer, episode runner, epsilon schedule, evaluation, the Run and
+# its checkpoints and metrics, presets, and the local trainer cadp-train.
+add_library(cadp_runtime
+  episode_runner.cc
+  presets.cc
+  replay_buffer.cc
+  run.cc
+  run_config.cc
+)
+target_link_libraries(cadp_runtime PUBLIC cadp_learners cadp_envs cadp_nn cadp_util)
+cadp_warnings(cadp_runtime)
+
+add_executable(cadp-train cadp_train.cc)
+target_link_libraries(cadp-train PRIVATE cadp_runtime absl::flags absl::flags_parse
+                      absl::flags_usage absl::str_format)
+cadp_warnings(cadp-train)
+
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME runtime_test SOURCES run_config_test.cc replay_buffer_test.cc LIBS cadp_runtime)
+  cadp_test(NAME run_test SOURCES run_test.cc LIBS cadp_runtime)
+endif()

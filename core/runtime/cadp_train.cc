@@ -1,0 +1,150 @@
+// cadp-train: a local trainer on the same Run code the server uses.
+//
+//   cadp-train --preset qmix_cadp --scenario combat/3m --seed 1 [--t_max N]
+//              [--set a.b=v ...] [--config run.json] [--data_dir DIR] [--run_id ID]
+//
+// Prints one progress line per log interval and writes the run directory
+// <data_dir>/runs/<run_id>/ (config.json, status.json, metrics.jsonl, checkpoints/). SIGINT or
+// SIGTERM pause the run with a checkpoint and exit 0.
+#include <signal.h>
+
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/time/clock.h"
+#include "core/runtime/presets.h"
+#include "core/runtime/run.h"
+#include "core/util/logging.h"
+
+ABSL_FLAG(std::string, preset, "qmix_cadp",
+          "Preset name (qmix_cadp, vdn_cadp, qplex_cadp, qmix, vdn, qplex, iql)");
+ABSL_FLAG(std::string, scenario, "combat/3m", "Scenario, e.g. combat/5m_vs_6m");
+ABSL_FLAG(uint64_t, seed, 1, "Random seed");
+ABSL_FLAG(int64_t, t_max, 0, "Training env steps (0 = the preset's)");
+ABSL_FLAG(std::vector<std::string>, set, {}, "Comma-separated PATH=VALUE overrides (repeatable)");
+ABSL_FLAG(std::string, config, "", "A JSON file of config fields, applied before --set");
+ABSL_FLAG(std::string, data_dir, "./var/cadp", "Data directory (runs are under runs/)");
+ABSL_FLAG(std::string, run_id, "", "Run id (default: <preset>-<scenario>-s<seed>-<time>)");
+ABSL_FLAG(std::string, log_level, "warning", "debug, info, warning or error");
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+void OnSignal(int) { g_interrupted.store(true); }
+
+// A metric with `digits` significant digits, or "-" when the record lacks it.
+std::string Field(const cadp::Json& r, const char* key, int digits) {
+  const cadp::Json& v = r[key];
+  if (v.type() != cadp::Json::Type::kNumber) return "-";
+  return absl::StrFormat("%.*g", digits, v.number());
+}
+
+int Fail(const absl::Status& st) {
+  std::cerr << "cadp-train: " << absl::StatusCodeToString(st.code()) << ": " << st.message()
+            << "\n";
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "cadp-train --preset qmix_cadp --scenario combat/3m --seed 1 [--t_max N] [--set a.b=v]");
+  absl::ParseCommandLine(argc, argv);
+  if (auto level = cadp::ParseLogSeverity(absl::GetFlag(FLAGS_log_level)); level.ok()) {
+    cadp::SetLogLevel(*level);
+  }
+  auto config = cadp::PresetConfig(absl::GetFlag(FLAGS_preset), absl::GetFlag(FLAGS_scenario));
+  if (!config.ok()) return Fail(config.status());
+  config->seed = absl::GetFlag(FLAGS_seed);
+  if (!absl::GetFlag(FLAGS_config).empty()) {
+    std::ifstream in(absl::GetFlag(FLAGS_config));
+    std::stringstream text;
+    text << in.rdbuf();
+    if (!in) return Fail(absl::NotFoundError("cannot read " + absl::GetFlag(FLAGS_config)));
+    auto json = cadp::Json::Parse(text.str());
+    if (!json.ok()) return Fail(json.status());
+    if (auto st = cadp::ApplyRunConfigJson(&*config, *json); !st.ok()) return Fail(st);
+  }
+  if (absl::GetFlag(FLAGS_t_max) > 0) config->t_max = absl::GetFlag(FLAGS_t_max);
+  for (const std::string& assignment : absl::GetFlag(FLAGS_set)) {
+    if (auto st = cadp::ApplyRunConfigOverride(&*config, assignment); !st.ok()) return Fail(st);
+  }
+  std::string run_id = absl::GetFlag(FLAGS_run_id);
+  if (run_id.empty()) {
+    std::string scenario = config->scenario;
+    for (char& c : scenario) {
+      if (c == '/') c = '-';
+    }
+    run_id = absl::StrCat(absl::GetFlag(FLAGS_preset), "-", scenario, "-s", config->seed, "-",
+                          absl::FormatTime("%Y%m%d-%H%M%S", absl::Now(), absl::UTCTimeZone()));
+  }
+  const std::string run_dir =
+      (std::filesystem::path(absl::GetFlag(FLAGS_data_dir)) / "runs" / run_id).string();
+  auto run = cadp::Run::Create(run_id, *config, run_dir, absl::GetFlag(FLAGS_preset));
+  if (!run.ok()) return Fail(run.status());
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  std::cout << "run " << run_id << " in " << run_dir << " (" << config->scenario << ", t_max "
+            << config->t_max << ")" << std::endl;
+  if (auto st = (*run)->Start(); !st.ok()) return Fail(st);
+
+  const absl::Time start = absl::Now();
+  int64_t next_event = 0;
+  bool finished = false;
+  while (!finished) {
+    if (g_interrupted.load()) {
+      std::cout << "interrupted: pausing with a checkpoint" << std::endl;
+      (*run)->Pause().IgnoreError();
+      break;
+    }
+    for (const cadp::RunEvent& e : (*run)->Events(next_event, absl::Milliseconds(200), &finished)) {
+      next_event = e.sequence + 1;
+      if (e.kind == cadp::RunEvent::Kind::kProgress) {
+        const cadp::Json& r = e.data;
+        const double t = r["t_env"].number();
+        const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
+        const double eta = t > 0 ? elapsed * (config->t_max - t) / t : 0;
+        std::string test;
+        if (r["test_c_battle_won_mean"].type() == cadp::Json::Type::kNumber) {
+          test = absl::StrFormat(" test_won C=%.3f D=%.3f", r["test_c_battle_won_mean"].number(),
+                                 r["test_d_battle_won_mean"].number());
+        } else if (r["test_battle_won_mean"].type() == cadp::Json::Type::kNumber) {
+          test = absl::StrFormat(" test_won=%.3f", r["test_battle_won_mean"].number());
+        }
+        std::cout << absl::StrFormat(
+                         "t_env=%d episodes=%d phase=%s eps=%.3f return=%s%s td=%s prune=%s "
+                         "self_conf=%s env_steps/s=%.0f eta=%.0fs",
+                         static_cast<int64_t>(t), static_cast<int64_t>(r["episode"].number()),
+                         r["phase"].string(), r["epsilon"].number(),
+                         Field(r, "train_return_mean", 4), test, Field(r, "td_loss", 4),
+                         Field(r, "pruning_loss", 4), Field(r, "self_confidence", 4),
+                         r["env_steps_per_s"].number(), eta)
+                  << std::endl;
+      } else if (e.kind == cadp::RunEvent::Kind::kPhaseChange) {
+        std::cout << "phase -> " << e.data["phase"].string()
+                  << (e.data["manual"].boolean() ? " (manual)" : " (schedule)") << std::endl;
+      } else if (e.kind == cadp::RunEvent::Kind::kFailed) {
+        std::cerr << "run failed: " << e.data["error"].string() << std::endl;
+      }
+    }
+  }
+  (*run)->Wait();
+  const cadp::RunStatus s = (*run)->status();
+  std::cout << "run " << run_id << " " << cadp::RunStateName(s.state) << " at t_env " << s.t_env
+            << " after " << absl::FormatDuration(absl::Trunc(absl::Now() - start, absl::Seconds(1)))
+            << std::endl;
+  return s.state == cadp::RunState::kFailed ? 1 : 0;
+}

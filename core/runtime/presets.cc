@@ -1,0 +1,86 @@
+#include "core/runtime/presets.h"
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+
+namespace cadp {
+namespace {
+
+struct PresetDef {
+  const char* name;
+  const char* description;
+  AgentKind agent;
+  MixerKind mixer;
+  double alpha;  // the authors' config value (QMIX_CADP 0.5; VDN_CADP and QPLEX_CADP 1.0)
+};
+
+constexpr PresetDef kPresets[] = {
+    {"qmix_cadp", "CADP on QMIX (the paper's main method; authors' QMIX_CADP config)",
+     AgentKind::kCadp, MixerKind::kQmix, 0.5},
+    {"vdn_cadp", "CADP on VDN (authors' VDN_CADP config)", AgentKind::kCadp, MixerKind::kVdn, 1.0},
+    {"qplex_cadp", "CADP on QPLEX (authors' QPLEX_CADP config, with the pruning loss applied)",
+     AgentKind::kCadp, MixerKind::kQplex, 1.0},
+    {"qmix", "QMIX with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kQmix, 0.0},
+    {"vdn", "VDN with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kVdn, 0.0},
+    {"qplex", "QPLEX (DMAQ-Qatten) with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kQplex,
+     0.0},
+    {"iql", "Independent Q-learning with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kNone,
+     0.0},
+};
+
+// The paper's appendix B and figure budgets, per scenario.
+void ApplyScenarioValues(const PresetDef& p, absl::string_view scenario, RunConfig& c) {
+  const bool cadp = p.agent == AgentKind::kCadp;
+  if (scenario == "combat/5m_vs_6m") {
+    // Paper: alpha 1.0; 1M-step curves; T about three quarters (authors: t_max 1.05M, T 700k).
+    if (cadp) c.pruning.alpha = 1.0;
+  } else if (scenario == "combat/corridor" || scenario == "combat/3s5z_vs_3s6z") {
+    // Paper: alpha 0.5, epsilon annealed over 500k for every method, 4M-step curves, T ~3/4.
+    if (cadp) c.pruning.alpha = 0.5;
+    c.exploration.epsilon_anneal_t_env = 500000;
+    c.t_max = 4050000;
+    c.pruning.start_t_env = 3000000;
+  } else if (scenario == "combat/3m") {
+    // Our budget for the easy 3m (not in the paper): QMIX-CADP reaches a high win rate well
+    // before 250k steps; pruning then has 150k steps to bring C to the identity.
+    c.t_max = 400000;
+    c.pruning.start_t_env = 250000;
+  } else if (scenario.substr(0, 7) == "matrix/") {
+    // One-step games: short runs, frequent target updates.
+    c.t_max = 20000;
+    c.pruning.start_t_env = 10000;
+    c.exploration.epsilon_anneal_t_env = 5000;
+    c.evaluation.test_interval = 2000;
+    c.log_interval_t_env = 2000;
+    c.learner.target_update_interval_episodes = 200;
+  }
+}
+
+}  // namespace
+
+std::vector<PresetInfo> ListPresets() {
+  std::vector<PresetInfo> out;
+  for (const PresetDef& p : kPresets) out.push_back({p.name, p.description});
+  return out;
+}
+
+absl::StatusOr<RunConfig> PresetConfig(absl::string_view preset, absl::string_view scenario) {
+  for (const PresetDef& p : kPresets) {
+    if (preset != p.name) continue;
+    RunConfig c;  // defaults: the authors' QMIX_CADP + sc2 values (cadp-reference 5.2)
+    c.scenario = std::string(scenario);
+    c.agent.kind = p.agent;
+    c.mixer.kind = p.mixer;
+    c.pruning.alpha = p.alpha;
+    c.t_max = 1050000;
+    c.pruning.start_t_env = 700000;
+    ApplyScenarioValues(p, scenario, c);
+    return c;
+  }
+  std::vector<std::string> names;
+  for (const PresetDef& p : kPresets) names.push_back(p.name);
+  return absl::NotFoundError(
+      absl::StrCat("unknown preset '", preset, "'; known: ", absl::StrJoin(names, ", ")));
+}
+
+}  // namespace cadp

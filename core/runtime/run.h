@@ -1,0 +1,209 @@
+// Run: one training job (design section 2): config + environments + learner + replay buffer +
+// runner + evaluator + metrics + checkpoints, executed by its own worker thread.
+//
+// States: CREATED -> RUNNING <-> PAUSED -> COMPLETED (t_max reached) | STOPPED | FAILED.
+// Phases (CADP): ADVISING until t_env passes pruning.start_t_env, then PRUNING, unless SetPhase
+// chose a phase by hand (the schedule then leaves it alone).
+//
+// The worker loop follows PyMARL's run.py: collect one episode per environment with the
+// centralized behaviour policy (epsilon-greedy), insert it into the replay buffer, take one
+// learner step once the buffer holds a batch, update the target networks every
+// target_update_interval_episodes episodes, evaluate CADP(C) and CADP(D) every test_interval
+// steps (one block for non-CADP agents), and append a metrics record every log_interval_t_env
+// steps to <run_dir>/metrics.jsonl (names: docs/algorithms.md, "Metrics").
+//
+// Files in run_dir: config.json (the effective RunConfig), status.json (state, phase, counters;
+// rewritten on every change), metrics.jsonl, checkpoints/<t_env>.ckpt (parameters, optimizer,
+// target networks, counters, RNG states of sampling, exploration and environments, and with
+// checkpoint.include_replay the replay buffer; written to a temporary file, fsynced, renamed).
+//
+// Thread-safety: all public methods are safe for concurrent use. The learner and the buffer are
+// touched only by the worker thread, or by the caller while no worker runs. Acting reads the
+// immutable snapshot policy(), replaced after every learner step.
+//
+// Example:
+//   ASSIGN_OR_RETURN(auto run, Run::Create("run-1", config, "var/cadp/runs/run-1", "qmix_cadp"));
+//   RETURN_IF_ERROR(run->Start());
+//   run->Wait();  // until COMPLETED, STOPPED or FAILED
+#ifndef CADP_CORE_RUNTIME_RUN_H_
+#define CADP_CORE_RUNTIME_RUN_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "core/agents/policy.h"
+#include "core/envs/environment.h"
+#include "core/learners/q_learner.h"
+#include "core/runtime/episode_runner.h"
+#include "core/runtime/run_config.h"
+#include "core/util/json.h"
+
+namespace cadp {
+
+class ReplayBuffer;
+
+enum class RunState { kCreated, kRunning, kPaused, kCompleted, kStopped, kFailed };
+enum class Phase { kAdvising, kPruning };
+
+const char* RunStateName(RunState state);  // "RUN_STATE_RUNNING", ...
+const char* PhaseName(Phase phase);        // "PHASE_ADVISING", ...
+
+struct RunStatus {
+  std::string run_id;
+  std::string preset;
+  RunState state = RunState::kCreated;
+  Phase phase = Phase::kAdvising;
+  bool phase_manual = false;
+  int64_t t_env = 0;
+  int64_t episode = 0;
+  std::string created_at;  // RFC 3339
+  std::string error;       // why it FAILED
+  int64_t latest_checkpoint_t_env = 0;
+  int64_t train_steps = 0;  // learner steps behind the current weights
+  Json latest_metrics;      // the newest metrics record (null before the first)
+};
+
+// One entry of the run's event log (WatchRun streams these).
+struct RunEvent {
+  enum class Kind { kProgress, kEvaluation, kPhaseChange, kCheckpoint, kFinished, kFailed };
+  int64_t sequence = 0;
+  int64_t t_env = 0;
+  Kind kind = Kind::kProgress;
+  Json data;  // progress: the metrics record; evaluation: {mode, episodes, battle_won_mean,
+              // return_mean, episode_length_mean}; phase: {phase, manual}; checkpoint:
+              // {t_env, path}; finished: {state}; failed: {error}
+};
+
+// Result of greedy test episodes in one mode.
+struct EvaluationResult {
+  ExecutionMode mode = ExecutionMode::kDecentralized;
+  int episodes = 0;
+  double battle_won_mean = 0;
+  double return_mean = 0;
+  double episode_length_mean = 0;
+  std::vector<EpisodeTrace> traces;  // with record
+};
+
+class Run {
+ public:
+  // A new run in `run_dir` (created; must not hold a run yet). INVALID_ARGUMENT for a bad
+  // config, NOT_FOUND for an unknown scenario.
+  static absl::StatusOr<std::unique_ptr<Run>> Create(std::string run_id, RunConfig config,
+                                                     std::string run_dir, std::string preset);
+  // The run stored in `run_dir` (config.json, status.json, the latest checkpoint). A run that was
+  // RUNNING comes back PAUSED at its latest checkpoint.
+  static absl::StatusOr<std::unique_ptr<Run>> Open(std::string run_id, std::string run_dir);
+
+  ~Run();  // stops the worker (as PauseRun would) and joins it
+  Run(const Run&) = delete;
+  Run& operator=(const Run&) = delete;
+
+  // CREATED -> RUNNING (FAILED_PRECONDITION otherwise).
+  absl::Status Start();
+  // RUNNING -> PAUSED: the worker finishes its iteration, writes a checkpoint and exits.
+  absl::Status Pause();
+  // PAUSED -> RUNNING.
+  absl::Status Resume();
+  // Any live state -> STOPPED (final checkpoint written when the run has a network).
+  absl::Status Stop();
+  // Manual phase from now on (FAILED_PRECONDITION for non-CADP agents).
+  absl::Status SetPhase(Phase phase);
+  // Blocks until no worker runs (the run is not RUNNING) or `timeout` passes; true if idle.
+  bool Wait(absl::Duration timeout = absl::InfiniteDuration());
+
+  // Writes a checkpoint now (from the worker at its next iteration boundary when running).
+  absl::StatusOr<int64_t> SaveCheckpoint();
+  // Loads checkpoint `t_env` (0 = latest) into a run that is not RUNNING; the state becomes
+  // PAUSED so Resume continues it. NOT_FOUND, DATA_LOSS (corrupt file).
+  absl::Status Restore(int64_t t_env);
+
+  // Greedy test episodes with the current snapshot, on fresh environments (does not disturb
+  // training). `modes` empty = both for CADP agents, decentralized otherwise.
+  absl::StatusOr<std::vector<EvaluationResult>> Evaluate(std::vector<ExecutionMode> modes,
+                                                         int episodes, bool record) const;
+
+  RunStatus status() const;
+  const RunConfig& config() const { return config_; }
+  const EnvironmentSpec& spec() const { return spec_; }
+  const std::string& run_dir() const { return run_dir_; }
+  // The latest immutable acting snapshot (never null after Create).
+  std::shared_ptr<const Policy> policy() const;
+  // Metrics records with t_env >= since (all kept in memory and in metrics.jsonl).
+  std::vector<Json> Metrics(int64_t since_t_env = 0) const;
+  // Events with sequence >= from; waits up to `timeout` for one if none yet. `finished` is set
+  // when the run has reached a final state and no later events will come.
+  std::vector<RunEvent> Events(int64_t from, absl::Duration timeout, bool* finished) const;
+  // The sequence number the next event will get (WatchRun "from now").
+  int64_t NextEventSequence() const;
+
+ private:
+  Run(std::string run_id, RunConfig config, std::string run_dir, std::string preset);
+  absl::Status Init();
+  void Work();
+  absl::Status Iterate();
+  absl::Status EvaluateAndLog(bool evaluate);
+  absl::StatusOr<int64_t> WriteCheckpoint();
+  absl::Status LoadCheckpoint(const std::string& path);
+  void PublishSnapshot();
+  void AddEvent(RunEvent::Kind kind, Json data);
+  void WriteStatus();
+  void Finish(RunState state, const std::string& error);
+  // Drops metrics records after t_env, in memory and in metrics.jsonl.
+  absl::Status TruncateMetrics(int64_t t_env);
+  std::vector<int64_t> CheckpointSteps() const;
+
+  const std::string run_id_;
+  const RunConfig config_;
+  const std::string run_dir_;
+  const std::string preset_;
+  EnvironmentSpec spec_;
+
+  // Owned by the worker (or by a caller while no worker runs).
+  std::unique_ptr<QLearner> learner_;
+  std::unique_ptr<ReplayBuffer> buffer_;
+  std::unique_ptr<EpisodeRunner> runner_;
+  std::unique_ptr<EpisodeRunner> test_runner_;
+  std::vector<EpisodeBatch> records_;
+  std::unique_ptr<EpisodeBatch> batch_;
+  Rng sample_rng_, explore_rng_, test_rng_;
+  int64_t last_target_update_episode_ = 0;
+  int64_t last_test_t_ = 0;
+  int64_t last_log_t_ = 0;
+  int64_t last_checkpoint_t_ = 0;
+  bool tested_once_ = false;
+  // Since the last log point.
+  struct Window {
+    int episodes = 0, wins = 0, learner_steps = 0;
+    double return_sum = 0, length_sum = 0;
+    double td_loss = 0, pruning_loss = 0, grad_norm = 0, q_taken = 0, target = 0, self_conf = 0;
+    int64_t t_env_start = 0;
+    absl::Time start;
+    Json test;  // the evaluation fields, when one ran in this window
+  } window_;
+
+  mutable absl::Mutex mu_;
+  mutable absl::CondVar changed_;
+  RunStatus status_ ABSL_GUARDED_BY(mu_);
+  std::shared_ptr<const Policy> snapshot_ ABSL_GUARDED_BY(mu_);
+  std::vector<Json> metrics_ ABSL_GUARDED_BY(mu_);
+  std::vector<RunEvent> events_ ABSL_GUARDED_BY(mu_);
+  bool pause_requested_ ABSL_GUARDED_BY(mu_) = false;
+  bool stop_requested_ ABSL_GUARDED_BY(mu_) = false;
+  bool checkpoint_requested_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t checkpoint_result_ ABSL_GUARDED_BY(mu_) = -1;
+  absl::Status checkpoint_status_ ABSL_GUARDED_BY(mu_);
+  bool worker_active_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Mutex exclusive_;  // held by the worker for its whole life, and by idle-time operations
+  std::thread worker_;
+};
+
+}  // namespace cadp
+
+#endif  // CADP_CORE_RUNTIME_RUN_H_

@@ -1,0 +1,322 @@
+#include "core/runtime/run_config.h"
+
+#include <cmath>
+#include <functional>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "core/util/status_macros.h"
+
+namespace cadp {
+namespace {
+
+// One enum field's values: proto name suffix (after the prefix) <-> value.
+template <typename E>
+struct EnumNames {
+  const char* prefix;  // e.g. "AGENT_KIND_"
+  std::vector<std::pair<const char*, E>> values;
+
+  absl::StatusOr<E> Parse(absl::string_view path, absl::string_view text) const {
+    std::string upper = absl::AsciiStrToUpper(text);
+    if (absl::StartsWith(upper, prefix)) upper = upper.substr(std::string(prefix).size());
+    for (const auto& [name, value] : values) {
+      if (upper == name) return value;
+    }
+    std::vector<std::string> accepted;
+    for (const auto& [name, value] : values) accepted.push_back(absl::StrCat(prefix, name));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": '", text, "' is not one of ", absl::StrJoin(accepted, ", ")));
+  }
+  std::string Name(E e) const {
+    for (const auto& [name, value] : values) {
+      if (value == e) return absl::StrCat(prefix, name);
+    }
+    return absl::StrCat(prefix, "UNSPECIFIED");
+  }
+};
+
+const EnumNames<AgentKind> kAgentKinds{"AGENT_KIND_",
+                                       {{"RNN", AgentKind::kRnn}, {"CADP", AgentKind::kCadp}}};
+const EnumNames<AdvicePath> kAdvicePaths{
+    "ADVICE_PATH_", {{"HEAD", AdvicePath::kHead}, {"RECURRENT", AdvicePath::kRecurrent}}};
+const EnumNames<MixerKind> kMixerKinds{"MIXER_KIND_",
+                                       {{"NONE", MixerKind::kNone},
+                                        {"VDN", MixerKind::kVdn},
+                                        {"QMIX", MixerKind::kQmix},
+                                        {"QPLEX", MixerKind::kQplex}}};
+const EnumNames<OptimizerKind> kOptimizers{
+    "OPTIMIZER_", {{"ADAM", OptimizerKind::kAdam}, {"RMSPROP", OptimizerKind::kRmsProp}}};
+const EnumNames<PruningNormalization> kNormalizations{
+    "PRUNING_NORMALIZATION_",
+    {{"MEAN_ENTRIES", PruningNormalization::kMeanEntries},
+     {"SUM_AGENTS", PruningNormalization::kSumAgents}}};
+
+// A field: its path, how to write it as JSON, and how to set it from text.
+struct Field {
+  std::string path;
+  std::function<Json(const RunConfig&)> get;
+  std::function<absl::Status(RunConfig&, absl::string_view)> set;
+};
+
+absl::Status Expected(absl::string_view path, absl::string_view value, absl::string_view what) {
+  return absl::InvalidArgumentError(absl::StrCat(path, ": '", value, "' is not ", what));
+}
+
+template <typename Member>
+Field IntField(std::string path, Member member) {
+  return {path, [member](const RunConfig& c) { return Json(static_cast<int64_t>(member(c))); },
+          [path, member](RunConfig& c, absl::string_view v) -> absl::Status {
+            int64_t x;
+            double d;
+            if (absl::SimpleAtoi(v, &x)) {
+            } else if (absl::SimpleAtod(v, &d) && std::floor(d) == d && std::fabs(d) < 9e15) {
+              x = static_cast<int64_t>(d);  // 4e5 or 400000.0 from JSON
+            } else {
+              return Expected(path, v, "an integer");
+            }
+            member(c) = static_cast<std::remove_reference_t<decltype(member(c))>>(x);
+            return absl::OkStatus();
+          }};
+}
+
+template <typename Member>
+Field DoubleField(std::string path, Member member) {
+  return {path, [member](const RunConfig& c) { return Json(static_cast<double>(member(c))); },
+          [path, member](RunConfig& c, absl::string_view v) -> absl::Status {
+            double x;
+            if (!absl::SimpleAtod(v, &x) || !std::isfinite(x)) {
+              return Expected(path, v, "a finite number");
+            }
+            member(c) = x;
+            return absl::OkStatus();
+          }};
+}
+
+template <typename Member>
+Field BoolField(std::string path, Member member) {
+  return {path, [member](const RunConfig& c) { return Json(static_cast<bool>(member(c))); },
+          [path, member](RunConfig& c, absl::string_view v) -> absl::Status {
+            const std::string s = absl::AsciiStrToLower(v);
+            if (s == "true" || s == "1") {
+              member(c) = true;
+            } else if (s == "false" || s == "0") {
+              member(c) = false;
+            } else {
+              return Expected(path, v, "true or false");
+            }
+            return absl::OkStatus();
+          }};
+}
+
+template <typename E, typename Member>
+Field EnumField(std::string path, const EnumNames<E>& names, Member member) {
+  return {path, [&names, member](const RunConfig& c) { return Json(names.Name(member(c))); },
+          [path, &names, member](RunConfig& c, absl::string_view v) -> absl::Status {
+            ASSIGN_OR_RETURN(member(c), names.Parse(path, v));
+            return absl::OkStatus();
+          }};
+}
+
+#define CADP_M(expr) \
+  [](auto& c) -> auto& { return c.expr; }
+
+const std::vector<Field>& Fields() {
+  static const auto* fields = new std::vector<Field>{
+      {"scenario", [](const RunConfig& c) { return Json(c.scenario); },
+       [](RunConfig& c, absl::string_view v) {
+         c.scenario = std::string(v);
+         return absl::OkStatus();
+       }},
+      IntField("seed", CADP_M(seed)),
+      IntField("t_max", CADP_M(t_max)),
+      EnumField("agent.kind", kAgentKinds, CADP_M(agent.kind)),
+      IntField("agent.hidden_dim", CADP_M(agent.hidden_dim)),
+      IntField("agent.attention_heads", CADP_M(agent.attention_heads)),
+      IntField("agent.attention_embed_dim", CADP_M(agent.attention_embed_dim)),
+      EnumField("agent.advice_path", kAdvicePaths, CADP_M(agent.advice_path)),
+      BoolField("agent.input_last_action", CADP_M(agent.input_last_action)),
+      BoolField("agent.input_agent_id", CADP_M(agent.input_agent_id)),
+      BoolField("agent.mask_dead_agents", CADP_M(agent.mask_dead_agents)),
+      EnumField("mixer.kind", kMixerKinds, CADP_M(mixer.kind)),
+      IntField("mixer.embed_dim", CADP_M(mixer.embed_dim)),
+      IntField("mixer.hypernet_layers", CADP_M(mixer.hypernet_layers)),
+      IntField("mixer.hypernet_embed", CADP_M(mixer.hypernet_embed)),
+      IntField("mixer.qplex_attention_heads", CADP_M(mixer.qplex_attention_heads)),
+      IntField("mixer.qplex_attention_embed", CADP_M(mixer.qplex_attention_embed)),
+      IntField("mixer.qplex_adv_hypernet_layers", CADP_M(mixer.qplex_adv_hypernet_layers)),
+      BoolField("mixer.qplex_weighted_head", CADP_M(mixer.qplex_weighted_head)),
+      EnumField("learner.optimizer", kOptimizers, CADP_M(learner.optimizer)),
+      DoubleField("learner.lr", CADP_M(learner.lr)),
+      DoubleField("learner.gamma", CADP_M(learner.gamma)),
+      IntField("learner.batch_size", CADP_M(learner.batch_size)),
+      IntField("learner.buffer_size", CADP_M(learner.buffer_size)),
+      IntField("learner.target_update_interval_episodes",
+               CADP_M(learner.target_update_interval_episodes)),
+      DoubleField("learner.grad_norm_clip", CADP_M(learner.grad_norm_clip)),
+      BoolField("learner.double_q", CADP_M(learner.double_q)),
+      DoubleField("learner.td_lambda", CADP_M(learner.td_lambda)),
+      DoubleField("learner.optim_alpha", CADP_M(learner.optim_alpha)),
+      DoubleField("learner.optim_eps", CADP_M(learner.optim_eps)),
+      DoubleField("exploration.epsilon_start", CADP_M(exploration.epsilon_start)),
+      DoubleField("exploration.epsilon_finish", CADP_M(exploration.epsilon_finish)),
+      IntField("exploration.epsilon_anneal_t_env", CADP_M(exploration.epsilon_anneal_t_env)),
+      DoubleField("pruning.alpha", CADP_M(pruning.alpha)),
+      IntField("pruning.start_t_env", CADP_M(pruning.start_t_env)),
+      EnumField("pruning.normalization", kNormalizations, CADP_M(pruning.normalization)),
+      IntField("evaluation.test_interval", CADP_M(evaluation.test_interval)),
+      IntField("evaluation.test_episodes", CADP_M(evaluation.test_episodes)),
+      IntField("runner.parallel_envs", CADP_M(runner.parallel_envs)),
+      IntField("checkpoint.interval_t_env", CADP_M(checkpoint.interval_t_env)),
+      IntField("checkpoint.keep", CADP_M(checkpoint.keep)),
+      BoolField("checkpoint.include_replay", CADP_M(checkpoint.include_replay)),
+      IntField("log_interval_t_env", CADP_M(log_interval_t_env)),
+  };
+  return *fields;
+}
+
+#undef CADP_M
+
+std::string JsonLeafText(const Json& v) {
+  switch (v.type()) {
+    case Json::Type::kString:
+      return v.string();
+    case Json::Type::kBool:
+      return v.boolean() ? "true" : "false";
+    default:
+      return v.Dump();
+  }
+}
+
+absl::Status ApplyJsonAt(RunConfig* config, const Json& json, const std::string& prefix) {
+  for (const auto& [key, value] : json.members()) {
+    const std::string path = prefix.empty() ? key : absl::StrCat(prefix, ".", key);
+    if (path == "env_options") {
+      if (!value.is_object()) {
+        return absl::InvalidArgumentError("env_options must be an object of strings");
+      }
+      for (const auto& [k, v] : value.members()) config->env_options[k] = JsonLeafText(v);
+      continue;
+    }
+    if (value.is_object()) {
+      RETURN_IF_ERROR(ApplyJsonAt(config, value, path));
+    } else if (value.type() == Json::Type::kArray) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": arrays are not config values"));
+    } else if (!value.is_null()) {
+      RETURN_IF_ERROR(SetRunConfigField(config, path, JsonLeafText(value)));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status SetRunConfigField(RunConfig* config, absl::string_view path, absl::string_view value) {
+  if (absl::StartsWith(path, "env_options.")) {
+    const absl::string_view key = path.substr(std::string("env_options.").size());
+    if (key.empty()) return absl::InvalidArgumentError("env_options.<name> needs a name");
+    config->env_options[std::string(key)] = std::string(value);
+    return absl::OkStatus();
+  }
+  for (const Field& f : Fields()) {
+    if (f.path == path) return f.set(*config, value);
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown config field '", path, "'; known: ", absl::StrJoin(RunConfigFieldPaths(), ", "),
+      ", env_options.<name>"));
+}
+
+absl::Status ApplyRunConfigOverride(RunConfig* config, absl::string_view assignment) {
+  const size_t eq = assignment.find('=');
+  if (eq == absl::string_view::npos || eq == 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("override '", assignment, "' is not PATH=VALUE (e.g. pruning.alpha=0.5)"));
+  }
+  return SetRunConfigField(config, assignment.substr(0, eq), assignment.substr(eq + 1));
+}
+
+absl::Status ApplyRunConfigJson(RunConfig* config, const Json& json) {
+  if (!json.is_object()) return absl::InvalidArgumentError("a run config must be a JSON object");
+  return ApplyJsonAt(config, json, "");
+}
+
+Json RunConfigToJson(const RunConfig& config) {
+  Json out = Json::Object();
+  for (const Field& f : Fields()) {
+    // Nest by path: "agent.hidden_dim" -> {"agent": {"hidden_dim": ...}}.
+    const size_t dot = f.path.find('.');
+    if (dot == std::string::npos) {
+      out.Set(f.path, f.get(config));
+      if (f.path == "scenario") {
+        Json options = Json::Object();
+        for (const auto& [k, v] : config.env_options) options.Set(k, v);
+        out.Set("env_options", options);
+      }
+      continue;
+    }
+    const std::string group = f.path.substr(0, dot);
+    Json section = out[group].is_object() ? out[group] : Json::Object();
+    section.Set(f.path.substr(dot + 1), f.get(config));
+    out.Set(group, section);
+  }
+  return out;
+}
+
+std::vector<std::string> RunConfigFieldPaths() {
+  std::vector<std::string> out;
+  for (const Field& f : Fields()) out.push_back(f.path);
+  return out;
+}
+
+absl::Status ValidateRunConfig(const RunConfig& c) {
+  const auto bad = [](absl::string_view path, absl::string_view rule) {
+    return absl::InvalidArgumentError(absl::StrCat(path, " ", rule));
+  };
+  if (c.scenario.empty()) return bad("scenario", "must name a scenario (e.g. combat/3m)");
+  if (c.t_max < 1) return bad("t_max", "must be positive");
+  if (c.agent.hidden_dim < 1) return bad("agent.hidden_dim", "must be positive");
+  if (c.agent.attention_heads < 1) return bad("agent.attention_heads", "must be positive");
+  if (c.agent.attention_embed_dim < 1) return bad("agent.attention_embed_dim", "must be positive");
+  if (c.mixer.embed_dim < 1) return bad("mixer.embed_dim", "must be positive");
+  if (c.mixer.hypernet_layers != 1 && c.mixer.hypernet_layers != 2) {
+    return bad("mixer.hypernet_layers", "must be 1 or 2");
+  }
+  if (c.mixer.hypernet_embed < 1) return bad("mixer.hypernet_embed", "must be positive");
+  if (c.learner.lr <= 0) return bad("learner.lr", "must be positive");
+  if (c.learner.gamma < 0 || c.learner.gamma > 1) return bad("learner.gamma", "must be in [0, 1]");
+  if (c.learner.batch_size < 1) return bad("learner.batch_size", "must be positive");
+  if (c.learner.buffer_size < c.learner.batch_size) {
+    return bad("learner.buffer_size", "must be at least learner.batch_size");
+  }
+  if (c.learner.target_update_interval_episodes < 1) {
+    return bad("learner.target_update_interval_episodes", "must be positive");
+  }
+  if (c.learner.grad_norm_clip <= 0) return bad("learner.grad_norm_clip", "must be positive");
+  if (c.learner.td_lambda < 0 || c.learner.td_lambda > 1) {
+    return bad("learner.td_lambda", "must be in [0, 1]");
+  }
+  for (auto [path, v] : {std::pair{"exploration.epsilon_start", c.exploration.epsilon_start},
+                         std::pair{"exploration.epsilon_finish", c.exploration.epsilon_finish}}) {
+    if (v < 0 || v > 1) return bad(path, "must be in [0, 1]");
+  }
+  if (c.exploration.epsilon_anneal_t_env < 0) {
+    return bad("exploration.epsilon_anneal_t_env", "must not be negative");
+  }
+  if (c.pruning.alpha < 0) return bad("pruning.alpha", "must not be negative");
+  if (c.pruning.start_t_env < 0) return bad("pruning.start_t_env", "must not be negative");
+  if (c.evaluation.test_interval < 1) return bad("evaluation.test_interval", "must be positive");
+  if (c.evaluation.test_episodes < 0)
+    return bad("evaluation.test_episodes", "must not be negative");
+  if (c.runner.parallel_envs < 1 || c.runner.parallel_envs > 64) {
+    return bad("runner.parallel_envs", "must be in [1, 64]");
+  }
+  if (c.checkpoint.interval_t_env < 0)
+    return bad("checkpoint.interval_t_env", "must not be negative");
+  if (c.checkpoint.keep < 1) return bad("checkpoint.keep", "must be positive");
+  if (c.log_interval_t_env < 1) return bad("log_interval_t_env", "must be positive");
+  return absl::OkStatus();
+}
+
+}  // namespace cadp

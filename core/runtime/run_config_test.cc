@@ -1,0 +1,84 @@
+#include "core/runtime/run_config.h"
+
+#include "core/runtime/presets.h"
+#include "gtest/gtest.h"
+
+namespace cadp {
+namespace {
+
+TEST(RunConfigTest, OverridesSetFieldsByPath) {
+  RunConfig c;
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "agent.hidden_dim=128").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "mixer.kind=vdn").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "agent.advice_path=ADVICE_PATH_RECURRENT").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "pruning.alpha=1.5").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "learner.double_q=false").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "env_options.sight_range=5").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "t_max=4e5").ok());
+  EXPECT_EQ(c.agent.hidden_dim, 128);
+  EXPECT_EQ(c.mixer.kind, MixerKind::kVdn);
+  EXPECT_EQ(c.agent.advice_path, AdvicePath::kRecurrent);
+  EXPECT_EQ(c.pruning.alpha, 1.5);
+  EXPECT_FALSE(c.learner.double_q);
+  EXPECT_EQ(c.env_options.at("sight_range"), "5");
+  EXPECT_EQ(c.t_max, 400000);
+}
+
+TEST(RunConfigTest, BadOverridesNameTheField) {
+  RunConfig c;
+  auto st = ApplyRunConfigOverride(&c, "agent.hiden_dim=3");
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("agent.hiden_dim"), std::string::npos);
+  EXPECT_NE(st.message().find("agent.hidden_dim"), std::string::npos);  // lists known ones
+  st = ApplyRunConfigOverride(&c, "agent.hidden_dim=big");
+  EXPECT_NE(st.message().find("agent.hidden_dim"), std::string::npos);
+  st = ApplyRunConfigOverride(&c, "mixer.kind=qtran");
+  EXPECT_NE(st.message().find("MIXER_KIND_QPLEX"), std::string::npos);
+  EXPECT_EQ(ApplyRunConfigOverride(&c, "no_equals_sign").code(),
+            absl::StatusCode::kInvalidArgument);
+  c.scenario = "combat/3m";
+  c.learner.gamma = 1.5;
+  st = ValidateRunConfig(c);
+  EXPECT_NE(st.message().find("learner.gamma"), std::string::npos);
+}
+
+TEST(RunConfigTest, JsonRoundTripKeepsEveryField) {
+  auto c = PresetConfig("qplex_cadp", "combat/corridor");
+  ASSERT_TRUE(c.ok());
+  c->env_options["sight_range"] = "5";
+  c->agent.attention_heads = 2;
+  const Json json = RunConfigToJson(*c);
+  EXPECT_EQ(json["agent"]["kind"].string(), "AGENT_KIND_CADP");
+  EXPECT_EQ(json["mixer"]["kind"].string(), "MIXER_KIND_QPLEX");
+  RunConfig back;
+  ASSERT_TRUE(ApplyRunConfigJson(&back, *Json::Parse(json.Dump())).ok());
+  EXPECT_EQ(RunConfigToJson(back).Dump(), json.Dump());
+  // Proto JSON writes 64-bit integers as strings; they parse too.
+  RunConfig s;
+  ASSERT_TRUE(ApplyRunConfigJson(&s, *Json::Parse(R"({"t_max": "1234", "seed": "7"})")).ok());
+  EXPECT_EQ(s.t_max, 1234);
+  EXPECT_EQ(s.seed, 7u);
+}
+
+TEST(PresetsTest, PaperValuesPerScenario) {
+  EXPECT_EQ(PresetConfig("qmix_cadp", "combat/5m_vs_6m")->pruning.alpha, 1.0);
+  EXPECT_EQ(PresetConfig("qmix_cadp", "combat/corridor")->pruning.alpha, 0.5);
+  EXPECT_EQ(PresetConfig("qmix_cadp", "combat/3s5z_vs_3s6z")->exploration.epsilon_anneal_t_env,
+            500000);
+  EXPECT_EQ(PresetConfig("qmix", "combat/corridor")->exploration.epsilon_anneal_t_env, 500000);
+  const auto three_m = PresetConfig("qmix_cadp", "combat/3m");
+  EXPECT_EQ(three_m->t_max, 400000);
+  EXPECT_EQ(three_m->pruning.start_t_env, 250000);
+  EXPECT_EQ(PresetConfig("vdn_cadp", "")->mixer.kind, MixerKind::kVdn);
+  EXPECT_EQ(PresetConfig("iql", "")->agent.kind, AgentKind::kRnn);
+  EXPECT_EQ(PresetConfig("iql", "")->mixer.kind, MixerKind::kNone);
+  EXPECT_EQ(PresetConfig("nope", "").status().code(), absl::StatusCode::kNotFound);
+  for (const PresetInfo& p : ListPresets()) {
+    auto c = PresetConfig(p.name, "combat/3m");
+    ASSERT_TRUE(c.ok());
+    EXPECT_TRUE(ValidateRunConfig(*c).ok()) << p.name;
+  }
+}
+
+}  // namespace
+}  // namespace cadp

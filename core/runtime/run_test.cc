@@ -1,0 +1,189 @@
+#include "core/runtime/run.h"
+
+#include <filesystem>
+
+#include "core/runtime/presets.h"
+#include "gtest/gtest.h"
+
+namespace cadp {
+namespace {
+namespace fs = std::filesystem;
+
+// A small, fast CADP-QMIX run on combat/3m.
+RunConfig SmallConfig(int64_t t_max) {
+  RunConfig c = *PresetConfig("qmix_cadp", "combat/3m");
+  c.t_max = t_max;
+  c.learner.batch_size = 4;
+  c.learner.buffer_size = 64;
+  c.learner.target_update_interval_episodes = 10;
+  c.agent.hidden_dim = 16;
+  c.agent.attention_embed_dim = 8;
+  c.agent.attention_heads = 2;
+  c.mixer.embed_dim = 8;
+  c.evaluation.test_interval = 500;
+  c.evaluation.test_episodes = 2;
+  c.pruning.start_t_env = 600;
+  c.log_interval_t_env = 1;  // a record per iteration: every learner step is compared
+  c.checkpoint.interval_t_env = 400;
+  c.checkpoint.keep = 20;
+  return c;
+}
+
+std::string TempDir(const std::string& name) {
+  const fs::path p = fs::path(::testing::TempDir()) / ("cadp_run_test_" + name);
+  fs::remove_all(p);
+  return p.string();
+}
+
+TEST(RunTest, TrainsToTMaxWithTheMetricsSchema) {
+  auto run = Run::Create("r1", SmallConfig(1200), TempDir("schema"), "qmix_cadp");
+  ASSERT_TRUE(run.ok()) << run.status();
+  ASSERT_TRUE((*run)->Start().ok());
+  ASSERT_TRUE((*run)->Wait(absl::Minutes(5)));
+  const RunStatus s = (*run)->status();
+  EXPECT_EQ(s.state, RunState::kCompleted) << s.error;
+  EXPECT_GT(s.t_env, 1200);
+  EXPECT_EQ(s.phase, Phase::kPruning);  // passed start_t_env = 600
+  const std::vector<Json> metrics = (*run)->Metrics();
+  ASSERT_FALSE(metrics.empty());
+  bool saw_test = false, saw_learner = false;
+  for (const Json& r : metrics) {
+    for (const char* key :
+         {"t_env", "episode", "phase", "epsilon", "train_return_mean", "train_battle_won_mean",
+          "train_ep_length_mean", "env_steps_per_s", "learner_steps_per_s"}) {
+      EXPECT_FALSE(r[key].is_null()) << key;
+    }
+    if (!r["td_loss"].is_null()) {
+      saw_learner = true;
+      for (const char* key :
+           {"pruning_loss", "grad_norm", "q_taken_mean", "target_mean", "self_confidence"}) {
+        EXPECT_FALSE(r[key].is_null()) << key;
+      }
+    }
+    if (!r["test_c_battle_won_mean"].is_null()) {
+      saw_test = true;
+      EXPECT_FALSE(r["test_d_battle_won_mean"].is_null());
+      EXPECT_FALSE(r["test_c_return_mean"].is_null());
+      EXPECT_FALSE(r["test_d_return_mean"].is_null());
+    }
+  }
+  EXPECT_TRUE(saw_learner);
+  EXPECT_TRUE(saw_test);
+  EXPECT_TRUE(fs::exists(fs::path((*run)->run_dir()) / "config.json"));
+  EXPECT_TRUE(fs::exists(fs::path((*run)->run_dir()) / "status.json"));
+  // The pruning loss was on after the switch.
+  EXPECT_EQ(metrics.back()["phase"].string(), "pruning");
+}
+
+// The bit-exact continuation of design section 6: with the replay buffer in the checkpoint, a run
+// restored from a checkpoint produces exactly the learner losses of the run that never stopped.
+TEST(RunTest, RestoredFromACheckpointWithReplayIsBitIdentical) {
+  RunConfig c = SmallConfig(1400);
+  c.checkpoint.include_replay = true;
+  const std::string dir_a = TempDir("exact_a"), dir_b = TempDir("exact_b");
+  auto a = Run::Create("a", c, dir_a, "qmix_cadp");
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE((*a)->Start().ok());
+  ASSERT_TRUE((*a)->Wait(absl::Minutes(5)));
+  ASSERT_EQ((*a)->status().state, RunState::kCompleted) << (*a)->status().error;
+  // A copy of the run directory, rewound to the checkpoint after 800 steps.
+  fs::copy(dir_a, dir_b, fs::copy_options::recursive);
+  auto b = Run::Open("b", dir_b);
+  ASSERT_TRUE(b.ok()) << b.status();
+  int64_t restore_t = 0;
+  for (const auto& entry : fs::directory_iterator(fs::path(dir_b) / "checkpoints")) {
+    const int64_t t = std::stoll(entry.path().stem().string());
+    if (t >= 800 && (restore_t == 0 || t < restore_t)) restore_t = t;
+  }
+  ASSERT_GT(restore_t, 0);
+  ASSERT_TRUE((*b)->Restore(restore_t).ok());
+  EXPECT_EQ((*b)->status().state, RunState::kPaused);
+  EXPECT_EQ((*b)->status().t_env, restore_t);
+  ASSERT_TRUE((*b)->Resume().ok());
+  ASSERT_TRUE((*b)->Wait(absl::Minutes(5)));
+  ASSERT_EQ((*b)->status().state, RunState::kCompleted);
+  const std::vector<Json> ma = (*a)->Metrics(restore_t + 1), mb = (*b)->Metrics(restore_t + 1);
+  ASSERT_EQ(ma.size(), mb.size());
+  ASSERT_GT(ma.size(), 10u);
+  int compared = 0;
+  for (size_t i = 0; i < ma.size(); ++i) {
+    EXPECT_EQ(ma[i]["t_env"].number(), mb[i]["t_env"].number());
+    for (const char* key :
+         {"td_loss", "pruning_loss", "grad_norm", "q_taken_mean", "target_mean", "self_confidence",
+          "train_return_mean", "test_c_return_mean", "test_d_return_mean"}) {
+      if (ma[i][key].is_null()) continue;
+      EXPECT_EQ(ma[i][key].number(), mb[i][key].number())
+          << key << " at t_env " << ma[i]["t_env"].number();
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 50);
+}
+
+TEST(RunTest, PauseResumeStopAndManualPhase) {
+  RunConfig c = SmallConfig(1000000);
+  c.log_interval_t_env = 200;
+  auto run = Run::Create("p", c, TempDir("pause"), "qmix_cadp");
+  ASSERT_TRUE(run.ok());
+  EXPECT_EQ((*run)->Pause().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE((*run)->Start().ok());
+  EXPECT_EQ((*run)->Start().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE((*run)->SetPhase(Phase::kPruning).ok());
+  EXPECT_TRUE((*run)->status().phase_manual);
+  ASSERT_TRUE((*run)->Pause().ok());
+  RunStatus s = (*run)->status();
+  EXPECT_EQ(s.state, RunState::kPaused);
+  EXPECT_EQ(s.latest_checkpoint_t_env, s.t_env);  // pausing checkpoints
+  const int64_t paused_at = s.t_env;
+  ASSERT_TRUE((*run)->Resume().ok());
+  ASSERT_TRUE((*run)->SetPhase(Phase::kAdvising).ok());
+  auto saved = (*run)->SaveCheckpoint();
+  ASSERT_TRUE(saved.ok()) << saved.status();
+  EXPECT_GE(*saved, paused_at);
+  ASSERT_TRUE((*run)->Stop().ok());
+  s = (*run)->status();
+  EXPECT_EQ(s.state, RunState::kStopped);
+  EXPECT_EQ(s.phase, Phase::kAdvising);  // the manual phase held against the schedule
+  EXPECT_EQ((*run)->Resume().code(), absl::StatusCode::kFailedPrecondition);
+  bool finished = false;
+  auto events = (*run)->Events(0, absl::Seconds(1), &finished);
+  EXPECT_TRUE(finished);
+  ASSERT_FALSE(events.empty());
+  EXPECT_EQ(events.back().kind, RunEvent::Kind::kFinished);
+}
+
+TEST(RunTest, EvaluateBothModesAndRejectsCentralizedForRnn) {
+  auto run = Run::Create("e", SmallConfig(500), TempDir("eval"), "qmix_cadp");
+  ASSERT_TRUE(run.ok());
+  auto results = (*run)->Evaluate({}, 2, /*record=*/true);
+  ASSERT_TRUE(results.ok()) << results.status();
+  ASSERT_EQ(results->size(), 2u);
+  for (const EvaluationResult& r : *results) {
+    EXPECT_EQ(r.episodes, 2);
+    ASSERT_EQ(r.traces.size(), 2u);
+    const EpisodeTrace& t = r.traces[0];
+    const size_t steps = t.actions.size() / 3;
+    EXPECT_EQ(t.frames.size(), steps + 1);
+    EXPECT_EQ(t.confidence.size(), steps * 2 * 3 * 3);
+  }
+  RunConfig rnn = SmallConfig(500);
+  rnn.agent.kind = AgentKind::kRnn;
+  auto plain = Run::Create("q", rnn, TempDir("rnn"), "qmix");
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ((*plain)->Evaluate({ExecutionMode::kCentralized}, 1, false).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ((*plain)->SetPhase(Phase::kPruning).code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(RunTest, BadConfigIsRejected) {
+  RunConfig c = SmallConfig(100);
+  c.scenario = "combat/nope";
+  EXPECT_EQ(Run::Create("x", c, TempDir("bad"), "").status().code(), absl::StatusCode::kNotFound);
+  c.scenario = "combat/3m";
+  c.learner.batch_size = 0;
+  EXPECT_EQ(Run::Create("x", c, TempDir("bad2"), "").status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace cadp

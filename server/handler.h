@@ -1,0 +1,48 @@
+// Unary handler plumbing shared by the services: refuse calls while the server drains, run the
+// body, and finish the call with its absl::Status through ToGrpcStatus (design section 5).
+#ifndef CADP_SERVER_HANDLER_H_
+#define CADP_SERVER_HANDLER_H_
+
+#include <atomic>
+#include <thread>
+#include <utility>
+
+#include "grpcpp/server_context.h"
+#include "grpcpp/support/server_callback.h"
+#include "server/grpc_status.h"
+
+namespace cadp {
+
+// Runs `body` (returning absl::Status) inline on the gRPC callback thread: for short work.
+template <typename Body>
+grpc::ServerUnaryReactor* Handle(grpc::CallbackServerContext* ctx,
+                                 const std::atomic<bool>* draining, Body&& body) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (draining->load()) {
+    reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+  } else {
+    reactor->Finish(ToGrpcStatus(body()));
+  }
+  return reactor;
+}
+
+// Runs `body` on a thread of its own and finishes from there: for calls that wait (on a run's
+// worker, or for test episodes), so they never block gRPC's callback threads. The request and
+// response stay valid until Finish.
+template <typename Body>
+grpc::ServerUnaryReactor* HandleAsync(grpc::CallbackServerContext* ctx,
+                                      const std::atomic<bool>* draining, Body body) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (draining->load()) {
+    reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+    return reactor;
+  }
+  std::thread([reactor, body = std::move(body)]() mutable {
+    reactor->Finish(ToGrpcStatus(body()));
+  }).detach();
+  return reactor;
+}
+
+}  // namespace cadp
+
+#endif  // CADP_SERVER_HANDLER_H_

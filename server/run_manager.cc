@@ -1,0 +1,161 @@
+#include "server/run_manager.h"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "core/envs/registry.h"
+#include "core/runtime/presets.h"
+#include "core/util/logging.h"
+#include "core/util/status_macros.h"
+
+namespace cadp {
+namespace fs = std::filesystem;
+
+RunManager::RunManager(std::string data_dir, int max_runs)
+    : data_dir_(std::move(data_dir)), max_runs_(max_runs) {}
+
+RunManager::~RunManager() { PauseAll(); }
+
+void RunManager::LoadExisting() {
+  const fs::path root = fs::path(data_dir_) / "runs";
+  std::vector<std::pair<std::string, std::string>> found;  // (created_at, id)
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(root, ec)) {
+    if (!entry.is_directory() || !fs::exists(entry.path() / "config.json")) continue;
+    found.emplace_back("", entry.path().filename().string());
+  }
+  std::vector<std::shared_ptr<Run>> opened;
+  for (const auto& [unused, id] : found) {
+    auto run = Run::Open(id, (root / id).string());
+    if (!run.ok()) {
+      CADP_LOG(WARNING) << "skipping run " << id << ": " << run.status();
+      continue;
+    }
+    opened.push_back(std::shared_ptr<Run>(std::move(run).value()));
+  }
+  std::sort(opened.begin(), opened.end(), [](const auto& a, const auto& b) {
+    return a->status().created_at < b->status().created_at;
+  });
+  absl::MutexLock lock(&mu_);
+  for (auto& run : opened) {
+    const std::string id = run->status().run_id;
+    int64_t n;
+    if (absl::SimpleAtoi(absl::StripPrefix(id, "run-"), &n)) next_id_ = std::max(next_id_, n + 1);
+    CADP_LOG(INFO) << "run " << id << ": " << RunStateName(run->status().state) << " at t_env "
+                   << run->status().t_env;
+    order_.push_back(id);
+    runs_.emplace(id, std::move(run));
+  }
+}
+
+absl::Status RunManager::CheckCapacity() const {
+  int running = 0;
+  for (const auto& [id, run] : runs_) running += run->status().state == RunState::kRunning;
+  if (running >= max_runs_) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(running, " runs are running, the server's limit (--max_runs=", max_runs_,
+                     "); pause or stop one first"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<Run>> RunManager::Create(
+    const std::string& preset, const Json& partial,
+    const std::map<std::string, std::string>& overrides, bool start) {
+  std::string scenario = partial["scenario"].is_null() ? "" : partial["scenario"].string();
+  if (auto it = overrides.find("scenario"); it != overrides.end()) scenario = it->second;
+  if (scenario.empty()) {
+    return absl::InvalidArgumentError(
+        "scenario: a run needs one (config.scenario or overrides {\"scenario\": ...})");
+  }
+  RETURN_IF_ERROR(FindScenario(scenario).status());
+  ASSIGN_OR_RETURN(RunConfig config, PresetConfig(preset.empty() ? "qmix_cadp" : preset, scenario));
+  RETURN_IF_ERROR(ApplyRunConfigJson(&config, partial));
+  for (const auto& [path, value] : overrides) {
+    RETURN_IF_ERROR(SetRunConfigField(&config, path, value));
+  }
+  RETURN_IF_ERROR(ValidateRunConfig(config));
+  std::string id;
+  {
+    absl::MutexLock lock(&mu_);
+    if (start) RETURN_IF_ERROR(CheckCapacity());
+    id = absl::StrCat("run-", next_id_++);
+  }
+  ASSIGN_OR_RETURN(auto created,
+                   Run::Create(id, config, (fs::path(data_dir_) / "runs" / id).string(),
+                               preset.empty() ? "qmix_cadp" : preset));
+  std::shared_ptr<Run> run(std::move(created));
+  absl::MutexLock lock(&mu_);
+  runs_.emplace(id, run);
+  order_.push_back(id);
+  if (start) {
+    if (absl::Status st = CheckCapacity(); !st.ok()) return st;
+    RETURN_IF_ERROR(run->Start());
+  }
+  return run;
+}
+
+absl::StatusOr<std::shared_ptr<Run>> RunManager::Get(const std::string& run_id) const {
+  absl::MutexLock lock(&mu_);
+  auto it = runs_.find(run_id);
+  if (it == runs_.end()) return absl::NotFoundError(absl::StrCat("unknown run '", run_id, "'"));
+  return it->second;
+}
+
+std::vector<std::shared_ptr<Run>> RunManager::List() const {
+  absl::MutexLock lock(&mu_);
+  std::vector<std::shared_ptr<Run>> out;
+  for (const std::string& id : order_) out.push_back(runs_.at(id));
+  return out;
+}
+
+absl::Status RunManager::Start(const std::string& run_id) {
+  ASSIGN_OR_RETURN(auto run, Get(run_id));
+  absl::MutexLock lock(&mu_);
+  RETURN_IF_ERROR(CheckCapacity());
+  return run->Start();
+}
+
+absl::Status RunManager::Resume(const std::string& run_id) {
+  ASSIGN_OR_RETURN(auto run, Get(run_id));
+  absl::MutexLock lock(&mu_);
+  RETURN_IF_ERROR(CheckCapacity());
+  return run->Resume();
+}
+
+absl::Status RunManager::Delete(const std::string& run_id) {
+  std::shared_ptr<Run> run;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = runs_.find(run_id);
+    if (it == runs_.end()) return absl::NotFoundError(absl::StrCat("unknown run '", run_id, "'"));
+    run = it->second;
+    runs_.erase(it);
+    order_.erase(std::remove(order_.begin(), order_.end(), run_id), order_.end());
+  }
+  const RunState state = run->status().state;
+  if (state == RunState::kRunning || state == RunState::kPaused || state == RunState::kCreated) {
+    run->Stop().IgnoreError();
+  }
+  run->Wait();
+  const std::string dir = run->run_dir();
+  run.reset();
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  return absl::OkStatus();
+}
+
+void RunManager::PauseAll() {
+  for (const auto& run : List()) {
+    if (run->status().state == RunState::kRunning) {
+      if (absl::Status st = run->Pause(); !st.ok()) {
+        CADP_LOG(WARNING) << "pausing " << run->status().run_id << ": " << st;
+      }
+    }
+  }
+}
+
+}  // namespace cadp
