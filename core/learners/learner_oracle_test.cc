@@ -134,8 +134,8 @@ void SetParameters(const nn::ParameterList<double>& params, const std::string& p
   for (const auto& p : params) {
     const MatrixD& v = At(prefix + p.name);
     ASSERT_EQ(v.size(), p.param->value.size()) << p.name;
-    p.param->value = Eigen::Map<const MatrixD>(v.data(), p.param->value.rows(),
-                                               p.param->value.cols());
+    p.param->value =
+        Eigen::Map<const MatrixD>(v.data(), p.param->value.rows(), p.param->value.cols());
   }
 }
 
@@ -162,16 +162,17 @@ TEST(LearnerOracleTest, CadpAgentForwardMatchesPyTorch) {
     BuildAgentInputs(net.layout(), batch, &x);
     for (ExecutionMode mode : {ExecutionMode::kCentralized, ExecutionMode::kDecentralized}) {
       nn::Tape<double> tape;
-      auto out = net.Forward(tape, tape.Input(x), tape.Input(MatrixD::Zero(kB * kN, 8)), kT + 1,
-                             kB, mode);
+      auto out =
+          net.Forward(tape, tape.Input(x), tape.Input(MatrixD::Zero(kB * kN, 8)), kT + 1, kB, mode);
       const bool c = mode == ExecutionMode::kCentralized;
       EXPECT_LT(RelativeError(out.q.value(),
                               ToTimeMajor(At(key + (c ? "q_centralized" : "q_decentralized")), kN)),
                 1e-9)
           << key << (c ? "centralized" : "decentralized");
       if (c) {
-        EXPECT_LT(RelativeError(out.confidence.value(), ToTimeMajor(At(key + "confidence"), kK * kN)),
-                  1e-9)
+        EXPECT_LT(
+            RelativeError(out.confidence.value(), ToTimeMajor(At(key + "confidence"), kK * kN)),
+            1e-9)
             << key;
       }
     }

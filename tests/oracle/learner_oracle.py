@@ -1,0 +1,336 @@
+#!/usr/bin/python3
+"""PyTorch oracle for core/agents, core/mixers and core/learners (float64).
+
+Writes, for fixed random weights and a fixed padded batch of episodes: the CADP agent's Q-values
+and confidence matrices (both advice paths, centralized and decentralized), and for three learner
+set-ups (CADP-QMIX, CADP-QMIX with PyMARL2 hypernetworks, CADP-QPLEX) one learner loss (1-step
+double-Q TD loss + pruning_weight * pruning loss, + QPLEX's attention regularizer) and its gradient
+with respect to every agent and mixer parameter. The networks are written here from the CADP
+authors' and PyMARL's equations (cadp-reference.md sections 1-4) the way PyMARL runs them: one
+time step at a time over batch-major tensors, so the C++ time-major unroll is checked against an
+independent formulation.
+
+Run at test time by CTest (fixture learner_oracle) with Debian's python3-torch; nothing it writes
+is committed. Format, one tensor per record (17 significant digits):
+    tensor <name> <rows> <cols>
+    <rows*cols values, row-major>
+
+Usage: learner_oracle.py --out FILE
+"""
+import argparse
+import copy
+import math
+import sys
+
+try:
+    import torch
+    import torch.nn as nn
+    import torch.nn.functional as F
+except ImportError as e:  # The oracle tests must fail, not pass, without the oracle.
+    sys.stderr.write(f"learner_oracle.py: PyTorch is not importable ({e}); install python3-torch\n")
+    sys.exit(2)
+
+torch.set_default_dtype(torch.float64)
+torch.manual_seed(2024)
+
+# Sizes (small, so the fixture stays small; every code path is exercised).
+B, T, N, A, O, S, UNIT = 3, 4, 3, 4, 5, 8, 2
+H, K, E = 8, 2, 4
+GAMMA, PRUNE_W = 0.99, 0.7
+
+records = []
+
+
+def put(name, t):
+    t = t.detach().to(torch.float64)
+    if t.dim() == 0:
+        t = t.reshape(1, 1)
+    elif t.dim() == 1:
+        t = t.reshape(1, -1)
+    else:
+        t = t.reshape(t.shape[0], -1)
+    records.append(f"tensor {name} {t.shape[0]} {t.shape[1]}\n"
+                   + " ".join(repr(float(v)) for v in t.flatten().tolist()) + "\n")
+
+
+def as_float32(t):
+    """The C++ EpisodeBatch holds float32; keep the inputs exactly representable."""
+    return t.float().double()
+
+
+# ---------------------------------------------------------------------------------------------
+# The batch: episode 0 runs the whole T steps without a terminal (bootstraps at T), episode 1
+# ends (terminated) after 2 steps, episode 2 after T steps. Padding holds junk that must not count.
+lengths, terminal = [T, 2, T], [False, True, True]
+obs = as_float32(torch.randn(B, T + 1, N, O))
+state = as_float32(torch.randn(B, T + 1, S))
+avail = (torch.rand(B, T + 1, N, A) < 0.7).double()
+avail[..., 0] = 1.0  # at least one action available everywhere
+actions = torch.zeros(B, T, N, dtype=torch.long)
+reward = torch.zeros(B, T)
+terminated = torch.zeros(B, T)
+filled = torch.zeros(B, T)
+for b in range(B):
+    for t in range(T):
+        for i in range(N):
+            choices = torch.nonzero(avail[b, t, i]).flatten()
+            actions[b, t, i] = choices[torch.randint(len(choices), (1,))]
+        if t < lengths[b]:
+            filled[b, t] = 1
+            reward[b, t] = as_float32(torch.rand(()))
+            if terminal[b] and t == lengths[b] - 1:
+                terminated[b, t] = 1
+        else:
+            reward[b, t] = 5.0  # junk in padding
+put("batch.obs", obs.reshape(-1, O))
+put("batch.state", state.reshape(-1, S))
+put("batch.avail", avail.reshape(-1, A))
+put("batch.actions", actions.double().reshape(-1, N))
+put("batch.reward", reward)
+put("batch.terminated", terminated)
+put("batch.filled", filled)
+
+
+def agent_inputs():
+    """[B, T+1, N, O + A + N]: obs, previous action one-hot (zeros at t = 0), agent id."""
+    last = torch.zeros(B, T + 1, N, A)
+    last[:, 1:] = F.one_hot(actions, A).double()
+    ids = torch.eye(N).expand(B, T + 1, N, N)
+    return torch.cat([obs, last, ids], dim=-1)
+
+
+D_IN = O + A + N
+
+
+# ---------------------------------------------------------------------------------------------
+class SelfAttention(nn.Module):
+    """The CADP authors' advice block: bias-free q/k/v of the agent input, E^(1/4) scaling."""
+
+    def __init__(self, d, heads, embed):
+        super().__init__()
+        self.heads, self.embed = heads, embed
+        self.toqueries = nn.Linear(d, heads * embed, bias=False)
+        self.tokeys = nn.Linear(d, heads * embed, bias=False)
+        self.tovalues = nn.Linear(d, heads * embed, bias=False)
+
+    def forward(self, x):  # x [b, n, d]
+        b, n, _ = x.shape
+        split = lambda y: y.view(b, n, self.heads, self.embed).transpose(1, 2)  # [b, K, n, E]
+        q = split(self.toqueries(x)) / self.embed ** 0.25
+        k = split(self.tokeys(x)) / self.embed ** 0.25
+        v = split(self.tovalues(x))
+        c = torch.softmax(q @ k.transpose(2, 3), dim=-1)  # [b, K, n, n]
+        z = (c @ v).transpose(1, 2).reshape(b * n, self.heads * self.embed)
+        return z, c, self.tovalues(x).reshape(b * n, -1)
+
+
+class CadpAgent(nn.Module):
+    def __init__(self, path):
+        super().__init__()
+        self.path = path
+        self.fc1 = nn.Linear(D_IN, H)
+        self.rnn = nn.GRUCell(H if path == "head" else 2 * H, H)
+        self.att = SelfAttention(D_IN, K, E)
+        self.fc2 = nn.Linear(K * E, H)
+        if path == "head":
+            self.fc_inter = nn.Sequential(nn.Linear(2 * H, H), nn.ReLU())
+        self.fc_last = nn.Sequential(nn.Linear(H, H), nn.ReLU(), nn.Linear(H, A))
+
+    def forward(self, x, h, decentralized):  # x [b, n, d], h [b*n, H]
+        b, n, d = x.shape
+        e = F.relu(self.fc1(x.reshape(-1, d)))
+        z, c, v = self.att(x)
+        m = F.relu(self.fc2(v if decentralized else z))
+        if self.path == "head":
+            h = self.rnn(e, h)
+            u = self.fc_inter(torch.cat([h, m], dim=-1))
+        else:
+            h = self.rnn(torch.cat([e, m], dim=-1), h)
+            u = h
+        return self.fc_last(u).view(b, n, A), h, c
+
+
+def unroll(agent, decentralized=False):
+    x = agent_inputs()
+    h = torch.zeros(B * N, H)
+    qs, cs = [], []
+    for t in range(T + 1):
+        q, h, c = agent(x[:, t], h, decentralized)
+        qs.append(q)
+        cs.append(c)
+    return torch.stack(qs, dim=1), torch.stack(cs, dim=1)  # [B, T+1, N, A], [B, T+1, K, N, N]
+
+
+class QMixer(nn.Module):
+    """PyMARL's QMixer; hypernet_layers 2 as PyMARL2."""
+
+    def __init__(self, embed, hypernet_layers, hypernet_embed):
+        super().__init__()
+        self.embed = embed
+        if hypernet_layers == 1:
+            self.hyper_w_1 = nn.Linear(S, embed * N)
+            self.hyper_w_final = nn.Linear(S, embed)
+        else:
+            self.hyper_w_1 = nn.Sequential(nn.Linear(S, hypernet_embed), nn.ReLU(),
+                                           nn.Linear(hypernet_embed, embed * N))
+            self.hyper_w_final = nn.Sequential(nn.Linear(S, hypernet_embed), nn.ReLU(),
+                                               nn.Linear(hypernet_embed, embed))
+        self.hyper_b_1 = nn.Linear(S, embed)
+        self.V = nn.Sequential(nn.Linear(S, embed), nn.ReLU(), nn.Linear(embed, 1))
+
+    def forward(self, qs, states):  # [b, t, N], [b, t, S] -> [b, t, 1]
+        bs = qs.shape[0]
+        s = states.reshape(-1, S)
+        q = qs.reshape(-1, 1, N)
+        w1 = torch.abs(self.hyper_w_1(s)).view(-1, N, self.embed)
+        b1 = self.hyper_b_1(s).view(-1, 1, self.embed)
+        hidden = F.elu(torch.bmm(q, w1) + b1)
+        w_final = torch.abs(self.hyper_w_final(s)).view(-1, self.embed, 1)
+        v = self.V(s).view(-1, 1, 1)
+        return (torch.bmm(hidden, w_final) + v).view(bs, -1, 1), None
+
+
+class QattenWeight(nn.Module):
+    def __init__(self, embed, heads, hyper):
+        super().__init__()
+        self.embed, self.heads = embed, heads
+        self.key_extractors = nn.ModuleList(
+            [nn.Linear(UNIT, embed, bias=False) for _ in range(heads)])
+        self.selector_extractors = nn.ModuleList([
+            nn.Sequential(nn.Linear(S, hyper), nn.ReLU(), nn.Linear(hyper, embed, bias=False))
+            for _ in range(heads)])
+        self.V = nn.Sequential(nn.Linear(S, embed), nn.ReLU(), nn.Linear(embed, 1))
+
+    def forward(self, s):  # s [R, S] -> w [R, N], v [R, 1], regularizer
+        units = s[:, :UNIT * N].reshape(-1, N, UNIT)
+        w, reg = 0, 0
+        for key, sel in zip(self.key_extractors, self.selector_extractors):
+            logits = torch.einsum("re,rne->rn", sel(s), key(units))
+            w = w + torch.softmax(logits / math.sqrt(self.embed), dim=1)
+            reg = reg + (logits ** 2).mean()
+        return w, self.V(s), reg
+
+
+class SiWeight(nn.Module):
+    def __init__(self, kernels):
+        super().__init__()
+        self.key_extractors = nn.ModuleList([nn.Linear(S, 1) for _ in range(kernels)])
+        self.agents_extractors = nn.ModuleList([nn.Linear(S, N) for _ in range(kernels)])
+        self.action_extractors = nn.ModuleList([nn.Linear(S + N * A, N) for _ in range(kernels)])
+
+    def forward(self, s, onehot):
+        data = torch.cat([s, onehot], dim=1)
+        total = 0
+        for k, ag, ac in zip(self.key_extractors, self.agents_extractors, self.action_extractors):
+            total = total + (torch.abs(k(s)) + 1e-10) * torch.sigmoid(ag(s)) * torch.sigmoid(ac(data))
+        return total
+
+
+class QplexMixer(nn.Module):
+    """DMAQ with Qatten weights (the CADP authors' dmaq_qatten, is_minus_one, state_bias)."""
+
+    def __init__(self, embed, heads, hyper, kernels, reg_coef):
+        super().__init__()
+        self.reg_coef = reg_coef
+        self.attention_weight = QattenWeight(embed, heads, hyper)
+        self.si_weight = SiWeight(kernels)
+
+    def forward(self, qs, states, onehot, max_q):  # [b, t, N], [b, t, S], [b, t, N*A], [b, t, N]
+        bs = qs.shape[0]
+        s = states.reshape(-1, S)
+        w, v, reg = self.attention_weight(s)
+        w = w + 1e-10
+        v = v.repeat(1, N) / N
+        q = w * qs.reshape(-1, N) + v
+        max_q = w * max_q.reshape(-1, N) + v
+        adv_q = (q - max_q).detach()
+        lam = self.si_weight(s, onehot.reshape(-1, N * A))
+        q_tot = q.sum(dim=1) + (adv_q * (lam - 1.0)).sum(dim=1)
+        return q_tot.view(bs, -1, 1), self.reg_coef * reg
+
+
+def learner_loss(agent, mixer, normalization):
+    """One PyMARL learner loss (q_learner_teacher / qplex_learner_teacher semantics, with the
+    pruning term applied to QPLEX too)."""
+    target_agent, target_mixer = copy.deepcopy(agent), copy.deepcopy(mixer)
+    mac_out, conf = unroll(agent)
+    with torch.no_grad():
+        target_out, _ = unroll(target_agent)
+    chosen = torch.gather(mac_out[:, :-1], 3, actions.unsqueeze(3)).squeeze(3)  # [B, T, N]
+    detached = mac_out.clone().detach()
+    detached[avail == 0] = -9999999
+    cur_max = detached[:, 1:].max(dim=3, keepdim=True)[1]
+    target_out = target_out[:, 1:].clone()
+    target_out[avail[:, 1:] == 0] = -9999999
+    target_chosen = torch.gather(target_out, 3, cur_max).squeeze(3)
+    mask = filled.clone()
+    mask[:, 1:] = mask[:, 1:] * (1 - terminated[:, :-1])
+    reg = None
+    if isinstance(mixer, QplexMixer):
+        onehot = F.one_hot(actions, A).double().reshape(B, T, N * A)
+        max_q = detached[:, :-1].max(dim=3)[0]
+        q_tot, reg = mixer(chosen, state[:, :-1], onehot, max_q)
+        with torch.no_grad():
+            next_onehot = F.one_hot(cur_max.squeeze(3), A).double().reshape(B, T, N * A)
+            target_tot, _ = target_mixer(target_chosen, state[:, 1:], next_onehot,
+                                         target_out.max(dim=3)[0])
+    else:
+        q_tot, _ = mixer(chosen, state[:, :-1])
+        with torch.no_grad():
+            target_tot, _ = target_mixer(target_chosen, state[:, 1:])
+    y = reward.unsqueeze(2) + GAMMA * (1 - terminated.unsqueeze(2)) * target_tot
+    td = (q_tot - y.detach()) * mask.unsqueeze(2)
+    td_loss = (td ** 2).sum() / mask.sum()
+    # Pruning loss per valid transition: norm * sum_k sum_i -log(c^k_ii + 1e-8).
+    diag = torch.diagonal(conf[:, :-1], dim1=3, dim2=4)  # [B, T, K, N]
+    norm = 1.0 / (K * N * N) if normalization == "mean_entries" else 1.0 / K
+    per_step = -torch.log(diag + 1e-8).sum(dim=(2, 3)) * norm
+    pruning = (per_step * mask).sum() / mask.sum()
+    loss = td_loss + PRUNE_W * pruning
+    if reg is not None:
+        loss = loss + reg
+    return loss, td_loss, pruning
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args()
+
+    # Agent forwards, both advice paths and both modes.
+    for path in ("head", "recurrent"):
+        agent = CadpAgent(path)
+        for name, p in agent.state_dict().items():
+            put(f"agent_{path}.{name}", p)
+        q_c, conf = unroll(agent)
+        q_d, _ = unroll(agent, decentralized=True)
+        put(f"agent_{path}.q_centralized", q_c.reshape(-1, A))
+        put(f"agent_{path}.q_decentralized", q_d.reshape(-1, A))
+        put(f"agent_{path}.confidence", conf.reshape(-1, N))
+
+    # Learner losses and gradients.
+    setups = {
+        "qmix": (CadpAgent("head"), QMixer(6, 1, 5), "mean_entries"),
+        "qmix2": (CadpAgent("recurrent"), QMixer(6, 2, 5), "sum_agents"),
+        "qplex": (CadpAgent("head"), QplexMixer(6, 2, 5, 2, 0.001), "mean_entries"),
+    }
+    for key, (agent, mixer, normalization) in setups.items():
+        for name, p in agent.state_dict().items():
+            put(f"{key}.agent.{name}", p)
+        for name, p in mixer.state_dict().items():
+            put(f"{key}.mixer.{name}", p)
+        loss, td_loss, pruning = learner_loss(agent, mixer, normalization)
+        loss.backward()
+        put(f"{key}.loss", loss)
+        put(f"{key}.td_loss", td_loss)
+        put(f"{key}.pruning_loss", pruning)
+        for prefix, module in (("agent", agent), ("mixer", mixer)):
+            for name, p in module.named_parameters():
+                put(f"{key}.grad.{prefix}.{name}", p.grad)
+
+    with open(args.out, "w") as f:
+        f.writelines(records)
+
+
+if __name__ == "__main__":
+    main()
