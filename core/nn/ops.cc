@@ -78,6 +78,30 @@ void AccumulateReduced(Tape<T>& tape, int id, Broadcast kind, const Mat<T>& g) {
 
 // ---- Products ----
 
+// dst (=|+=) a * b, in blocks of rows when a is tall: each block's output stays in cache between
+// Eigen's zero fill and its accumulation (5-10% faster on the learner's [11360, k] products).
+template <typename Dst, typename A, typename B>
+void TallProduct(Dst& dst, const A& a, const B& b, bool overwrite) {
+  constexpr Index kChunk = 2048;
+  const Index rows = a.rows();
+  if (rows < 2 * kChunk) {
+    if (overwrite) {
+      dst.noalias() = a * b;
+    } else {
+      dst.noalias() += a * b;
+    }
+    return;
+  }
+  for (Index r = 0; r < rows; r += kChunk) {
+    const Index n = std::min(kChunk, rows - r);
+    if (overwrite) {
+      dst.middleRows(r, n).noalias() = a.middleRows(r, n) * b;
+    } else {
+      dst.middleRows(r, n).noalias() += a.middleRows(r, n) * b;
+    }
+  }
+}
+
 template <typename T>
 void MatMulBackward(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& a = tape.value(n.in[0]);
@@ -85,11 +109,7 @@ void MatMulBackward(Tape<T>& tape, Node<T>& n) {
   bool ow = false;
   if (tape.requires_grad(n.in[0])) {
     Mat<T>& ga = tape.GradFor(n.in[0], &ow);
-    if (ow) {
-      ga.noalias() = n.grad * b.transpose();
-    } else {
-      ga.noalias() += n.grad * b.transpose();
-    }
+    TallProduct(ga, n.grad, b.transpose(), ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.cols());
   }
   if (tape.requires_grad(n.in[1])) {
@@ -110,11 +130,7 @@ void MatMulNTBackward(Tape<T>& tape, Node<T>& n) {
   bool ow = false;
   if (tape.requires_grad(n.in[0])) {
     Mat<T>& ga = tape.GradFor(n.in[0], &ow);
-    if (ow) {
-      ga.noalias() = n.grad * b;
-    } else {
-      ga.noalias() += n.grad * b;
-    }
+    TallProduct(ga, n.grad, b, ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.rows());
   }
   if (tape.requires_grad(n.in[1])) {
@@ -174,8 +190,8 @@ template <typename T>
 void SubBackward(Tape<T>& tape, Node<T>& n) {
   if (tape.requires_grad(n.in[0])) tape.AccumulateGrad(n.in[0], n.grad);
   if (tape.requires_grad(n.in[1])) {
-    n.aux[0] = -n.grad;
-    AccumulateReduced(tape, n.in[1], static_cast<Broadcast>(n.i[0]), n.aux[0]);
+    n.aux[1] = -n.grad;
+    AccumulateReduced(tape, n.in[1], static_cast<Broadcast>(n.i[0]), n.aux[1]);
   }
 }
 
@@ -213,6 +229,8 @@ void AffineBackward(Tape<T>& tape, Node<T>& n) {
   tape.AccumulateGrad(n.in[0], n.grad * n.s[0]);
 }
 
+// Elementwise a (op) b with b broadcast to a's shape: aux[0] holds b expanded (the backward of
+// Mul and Div reads it), aux[1] is backward scratch.
 template <typename T, typename Fn>
 Var<T> Binary(Var<T> a, Var<T> b, typename Node<T>::BackwardFn backward, Fn combine) {
   Tape<T>& tape = TapeOf(a);
@@ -223,7 +241,9 @@ Var<T> Binary(Var<T> a, Var<T> b, typename Node<T>::BackwardFn backward, Fn comb
   Var<T> out = tape.NewNode(backward, {a, b});
   Node<T>& n = NodeOf(out);
   n.i[0] = kind;
-  combine(av, bv, kind, &n);
+  n.aux.resize(2);
+  Expand(bv, kind, av.rows(), av.cols(), &n.aux[0]);
+  n.value = combine(av.array(), n.aux[0].array()).matrix();
   return out;
 }
 
@@ -643,7 +663,9 @@ Var<T> MatMul(Var<T> a, Var<T> b) {
   CADP_CHECK(a.cols() == b.rows())
       << "MatMul [" << a.rows() << "," << a.cols() << "] x [" << b.rows() << "," << b.cols() << "]";
   Var<T> out = tape.NewNode(&MatMulBackward<T>, {a, b});
-  NodeOf(out).value.noalias() = a.value() * b.value();
+  Mat<T>& y = NodeOf(out).value;
+  y.resize(a.rows(), b.cols());
+  TallProduct(y, a.value(), b.value(), true);
   tape.AddGemmFlops(a.rows(), b.cols(), a.cols());
   return out;
 }
@@ -654,7 +676,9 @@ Var<T> MatMulNT(Var<T> a, Var<T> b) {
   CADP_CHECK(a.cols() == b.cols()) << "MatMulNT [" << a.rows() << "," << a.cols() << "] x ["
                                    << b.rows() << "," << b.cols() << "]^T";
   Var<T> out = tape.NewNode(&MatMulNTBackward<T>, {a, b});
-  NodeOf(out).value.noalias() = a.value() * b.value().transpose();
+  Mat<T>& y = NodeOf(out).value;
+  y.resize(a.rows(), b.rows());
+  TallProduct(y, a.value(), b.value().transpose(), true);
   tape.AddGemmFlops(a.rows(), b.rows(), a.cols());
   return out;
 }
@@ -667,7 +691,8 @@ Var<T> LinearOp(Var<T> x, Var<T> w, Var<T> bias) {
   Var<T> out = bias.valid() ? tape.NewNode(&LinearBackward<T>, {x, w, bias})
                             : tape.NewNode(&LinearBackward<T>, {x, w});
   Mat<T>& y = NodeOf(out).value;
-  y.noalias() = x.value() * w.value().transpose();
+  y.resize(x.rows(), w.rows());
+  TallProduct(y, x.value(), w.value().transpose(), true);
   if (bias.valid()) {
     CADP_CHECK(bias.rows() == 1 && bias.cols() == w.rows()) << "Linear: bias shape";
     y.rowwise() += bias.value().row(0);
@@ -699,65 +724,22 @@ Var<T> BatchMatMul(Var<T> a, Var<T> b, Index groups) {
 
 template <typename T>
 Var<T> Add(Var<T> a, Var<T> b) {
-  return Binary(a, b, &AddBackward<T>,
-                [](const Mat<T>& av, const Mat<T>& bv, Broadcast kind, Node<T>* n) {
-                  switch (kind) {
-                    case kSame:
-                      n->value = av + bv;
-                      break;
-                    case kRow:
-                      n->value = av.rowwise() + bv.row(0);
-                      break;
-                    case kCol:
-                      n->value = av.colwise() + bv.col(0);
-                      break;
-                    case kScalar:
-                      n->value = (av.array() + bv(0, 0)).matrix();
-                      break;
-                  }
-                });
+  return Binary(a, b, &AddBackward<T>, [](const auto& x, const auto& y) { return x + y; });
 }
 
 template <typename T>
 Var<T> Sub(Var<T> a, Var<T> b) {
-  return Binary(a, b, &SubBackward<T>,
-                [](const Mat<T>& av, const Mat<T>& bv, Broadcast kind, Node<T>* n) {
-                  n->aux.resize(1);
-                  switch (kind) {
-                    case kSame:
-                      n->value = av - bv;
-                      break;
-                    case kRow:
-                      n->value = av.rowwise() - bv.row(0);
-                      break;
-                    case kCol:
-                      n->value = av.colwise() - bv.col(0);
-                      break;
-                    case kScalar:
-                      n->value = (av.array() - bv(0, 0)).matrix();
-                      break;
-                  }
-                });
+  return Binary(a, b, &SubBackward<T>, [](const auto& x, const auto& y) { return x - y; });
 }
 
 template <typename T>
 Var<T> Mul(Var<T> a, Var<T> b) {
-  return Binary(a, b, &MulBackward<T>,
-                [](const Mat<T>& av, const Mat<T>& bv, Broadcast kind, Node<T>* n) {
-                  n->aux.resize(2);
-                  Expand(bv, kind, av.rows(), av.cols(), &n->aux[0]);
-                  n->value = (av.array() * n->aux[0].array()).matrix();
-                });
+  return Binary(a, b, &MulBackward<T>, [](const auto& x, const auto& y) { return x * y; });
 }
 
 template <typename T>
 Var<T> Div(Var<T> a, Var<T> b) {
-  return Binary(a, b, &DivBackward<T>,
-                [](const Mat<T>& av, const Mat<T>& bv, Broadcast kind, Node<T>* n) {
-                  n->aux.resize(2);
-                  Expand(bv, kind, av.rows(), av.cols(), &n->aux[0]);
-                  n->value = (av.array() / n->aux[0].array()).matrix();
-                });
+  return Binary(a, b, &DivBackward<T>, [](const auto& x, const auto& y) { return x / y; });
 }
 
 template <typename T>

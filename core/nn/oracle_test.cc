@@ -129,45 +129,46 @@ TYPED_TEST(OracleTest, Linear) {
   EXPECT_CLOSE(fc.bias().grad, "linear.dbias", this->kTol);
 }
 
-TYPED_TEST(OracleTest, GRUCellTenStepUnroll) {
-  using T = TypeParam;
-  Rng rng(2);
-  GRUCell<T> cell(6, 5, &rng);
-  auto params = cell.NamedParameters("");
-  for (const auto& p : params) p.param->value = As<T>("gru." + p.name);
+// The 10-step GRUCell case, run either through the fused unroll or step by step.
+template <typename T>
+struct GruCase {
+  Rng rng{2};
+  GRUCell<T> cell{6, 5, &rng};
+  ParameterList<T> params = cell.NamedParameters("");
   Parameter<T> x = Leaf<T>("gru.x");
   Parameter<T> h0 = Leaf<T>("gru.h0");
   Tape<T> tape;
-  Var<T> hs = cell.Unroll(tape, tape.Param(&x), tape.Param(&h0), 10);
-  tape.Backward(WeightedSum(tape, hs, "gru.r"));
-  EXPECT_CLOSE(hs.value(), "gru.hs", this->kTol);
-  EXPECT_CLOSE(x.grad, "gru.dx", this->kTol);
-  EXPECT_CLOSE(h0.grad, "gru.dh0", this->kTol);
-  for (const auto& p : params) EXPECT_CLOSE(p.param->grad, "gru.d" + p.name, this->kTol);
+
+  GruCase() {
+    for (const auto& p : params) p.param->value = As<T>("gru." + p.name);
+  }
+  void BackwardAndCheck(Var<T> hs, double tol) {
+    tape.Backward(WeightedSum(tape, hs, "gru.r"));
+    EXPECT_CLOSE(hs.value(), "gru.hs", tol);
+    EXPECT_CLOSE(x.grad, "gru.dx", tol);
+    EXPECT_CLOSE(h0.grad, "gru.dh0", tol);
+    for (const auto& p : params) EXPECT_CLOSE(p.param->grad, "gru.d" + p.name, tol);
+  }
+};
+
+TYPED_TEST(OracleTest, GRUCellTenStepUnroll) {
+  using T = TypeParam;
+  GruCase<T> c;
+  c.BackwardAndCheck(c.cell.Unroll(c.tape, c.tape.Param(&c.x), c.tape.Param(&c.h0), 10),
+                     this->kTol);
 }
 
 TYPED_TEST(OracleTest, GRUCellStepByStep) {
   using T = TypeParam;
-  Rng rng(3);
-  GRUCell<T> cell(6, 5, &rng);
-  auto params = cell.NamedParameters("");
-  for (const auto& p : params) p.param->value = As<T>("gru." + p.name);
-  Parameter<T> x = Leaf<T>("gru.x");
-  Parameter<T> h0 = Leaf<T>("gru.h0");
-  Tape<T> tape;
-  Var<T> xv = tape.Param(&x);
-  Var<T> h = tape.Param(&h0);
+  GruCase<T> c;
+  Var<T> xv = c.tape.Param(&c.x);
+  Var<T> h = c.tape.Param(&c.h0);
   std::vector<Var<T>> outs;
   for (Index t = 0; t < 10; ++t) {
-    h = cell.Forward(tape, SliceRows(xv, t * 3, 3), h);
+    h = c.cell.Forward(c.tape, SliceRows(xv, t * 3, 3), h);
     outs.push_back(h);
   }
-  Var<T> hs = ConcatRows(outs);
-  tape.Backward(WeightedSum(tape, hs, "gru.r"));
-  EXPECT_CLOSE(hs.value(), "gru.hs", this->kTol);
-  EXPECT_CLOSE(x.grad, "gru.dx", this->kTol);
-  EXPECT_CLOSE(h0.grad, "gru.dh0", this->kTol);
-  for (const auto& p : params) EXPECT_CLOSE(p.param->grad, "gru.d" + p.name, this->kTol);
+  c.BackwardAndCheck(ConcatRows(outs), this->kTol);
 }
 
 TYPED_TEST(OracleTest, MultiHeadSelfAttention) {
