@@ -64,6 +64,19 @@ CombatEnv::CombatEnv(const CombatScenario& scenario, const CombatOptions& option
   }
   if (!scenario_.ground.convex || !scenario_.cliff.convex) fields_.resize(kMaxFlowFields);
   BuildSpec();
+  // SMAC's reward normaliser: 10 per enemy + the win bonus + the enemies' HP and shields, fixed
+  // for the environment's life. SMAC takes the first episode's enemies; here a draw from a stream
+  // derived from the creation seed stands in for it (the same for fixed maps, the same
+  // distribution for generated teams), so an environment recreated with its seed and restored to
+  // a checkpointed random state keeps its reward scale.
+  const Rng::State saved = random_state();
+  set_random_state(Rng(seed).Fork(0x4D41585257ULL).state());
+  DoReset();
+  max_reward_ = options_.reward_death_value * n_enemies_ + options_.reward_win;
+  for (int k = 0; k < n_enemies_; ++k) {
+    max_reward_ += units_[n_agents_ + k].health_max + units_[n_agents_ + k].shield_max;
+  }
+  set_random_state(saved);
 }
 
 void CombatEnv::BuildSpec() {
@@ -366,14 +379,6 @@ void CombatEnv::DoReset() {
   }
   std::fill(last_actions_.begin(), last_actions_.end(), -1);
   ticks_ = 0;
-  if (!max_reward_set_) {
-    // SMAC computes the normaliser once, from the first episode's enemies.
-    max_reward_ = options_.reward_death_value * n_enemies_ + options_.reward_win;
-    for (int k = 0; k < n_enemies_; ++k) {
-      max_reward_ += units_[n_agents_ + k].health_max + units_[n_agents_ + k].shield_max;
-    }
-    max_reward_set_ = true;
-  }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -132,7 +132,8 @@ class CombatEnv final : public Environment {
   // For tests that build situations (positions, health, ...). Changing the number of units is
   // not allowed.
   absl::Span<Unit> mutable_units() { return absl::MakeSpan(units_); }
-  // SMAC's reward normaliser: 10 n_enemies + 200 + sum of enemy HP and shields (first episode).
+  // SMAC's reward normaliser: 10 n_enemies + 200 + sum of enemy HP and shields (for generated
+  // scenarios, of a team drawn from the creation seed; fixed for the environment's life).
   float max_reward() const { return max_reward_; }
   // Whether unit `index` could stand at (x, y) (its pathing grid, or the map for air units).
   bool PathableFor(int index, float x, float y) const;
@@ -198,7 +199,6 @@ class CombatEnv final : public Environment {
   int8_t ally_type_index_[kNumUnitTypes];
   int8_t enemy_type_index_[kNumUnitTypes];
   float max_reward_ = 0;
-  bool max_reward_set_ = false;
   std::vector<Unit> units_;
   std::vector<int32_t> last_actions_;  // per agent, -1 before the first step
   std::vector<uint8_t> alive_at_start_;

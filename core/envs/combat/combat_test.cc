@@ -663,5 +663,15 @@ TEST(CombatTest, EveryScenarioStartsOnPathableCellsWithoutOverlap) {
   }
 }
 
+TEST(CombatRewardTest, MaxRewardIsFixedByTheCreationSeed) {
+  auto a = Make("protoss_10_vs_11", {}, 4), b = Make("protoss_10_vs_11", {}, 4);
+  const float scale = a->max_reward();
+  for (int episode = 0; episode < 3; ++episode) a->Reset();
+  EXPECT_EQ(a->max_reward(), scale) << "fixed for the environment's life";
+  b->Reset(123);
+  EXPECT_EQ(b->max_reward(), scale) << "independent of the episodes played";
+  EXPECT_GE(scale, 10 * 11 + 200 + 11 * 160);  // the smallest protoss team: stalkers and zealots
+}
+
 }  // namespace
 }  // namespace cadp::combat
