@@ -670,7 +670,7 @@ TEST(CombatRewardTest, MaxRewardIsFixedByTheCreationSeed) {
   EXPECT_EQ(a->max_reward(), scale) << "fixed for the environment's life";
   b->Reset(123);
   EXPECT_EQ(b->max_reward(), scale) << "independent of the episodes played";
-  EXPECT_GE(scale, 10 * 11 + 200 + 11 * 160);  // the smallest protoss team: stalkers and zealots
+  EXPECT_GE(scale, 10 * 11 + 200 + 11 * 150);  // the smallest protoss team: all zealots
 }
 
 }  // namespace
