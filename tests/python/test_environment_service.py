@@ -132,14 +132,6 @@ def test_max_environments_is_resource_exhausted(fresh_server):
         c.create_environments("matrix/penalty", count=3).close()
 
 
-def test_pending_services_answer_unimplemented_with_a_reason(client):
-    err = expect_code(grpc.StatusCode.UNIMPLEMENTED, client._call, client._training.ListPresets,
-                      pb.training_pb2.ListPresetsRequest())
-    assert "not built yet" in err.details
-    err = expect_code(grpc.StatusCode.UNIMPLEMENTED, client._call, client._policy.Act,
-                      pb.policy_pb2.ActRequest())
-    assert "PolicyService.Act" in err.details
-
 
 def test_sigterm_exits_zero(fresh_server):
     s = fresh_server()

@@ -10,4 +10,7 @@
 from cadp_client.client import (Batch, CadpError, Client, DEFAULT_ADDRESS, EnvSpec, Environments,
                                 Scenario)
 
-__all__ = ["Batch", "CadpError", "Client", "DEFAULT_ADDRESS", "EnvSpec", "Environments", "Scenario"]
+from cadp_client.runs import ActResult, Run
+
+__all__ = ["ActResult", "Batch", "CadpError", "Client", "DEFAULT_ADDRESS", "EnvSpec",
+           "Environments", "Run", "Scenario"]

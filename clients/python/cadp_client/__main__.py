@@ -5,6 +5,18 @@
   env-random NAME [--episodes K]  play random valid actions; print episodes, mean return, win rate
   render NAME --policy random|focus-fire --out battle.gif [--seed S]
                                   play one recorded episode and write it as an animated GIF
+  train --preset P --scenario S [--set PATH=VALUE ...] [--t_max N] [--watch]
+                                  create and start a run; prints its id
+  watch RUN_ID                    a live progress line until the run finishes
+  runs                            list the runs
+  eval RUN_ID [--mode both|c|d] [--episodes K] [--json]
+  act RUN_ID --scenario S [--mode c|d] [--seed S]
+                                  play one episode with the run's policy, step by step
+  attention RUN_ID --scenario S [--mode c|d] [--out attention.png]
+                                  confidence matrices [H, N, N] at an episode's first step
+  plot RUN_ID [RUN_ID ...] --out curves.png
+                                  learning curves (test win rate of C and D against t_env)
+  export RUN_ID --out policy.npz  the decentralized policy, for use without the server
 """
 import argparse
 import json
@@ -85,6 +97,120 @@ def _render(client: Client, args) -> int:
     return 0
 
 
+def _overrides(pairs):
+    out = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise SystemExit("--set takes PATH=VALUE, got %r" % pair)
+        key, value = pair.split("=", 1)
+        out[key] = value
+    return out
+
+
+def _progress_line(m: dict) -> str:
+    test = ""
+    if "test_c_battle_won_mean" in m:
+        test = " test_won C=%.3f D=%.3f" % (m["test_c_battle_won_mean"], m["test_d_battle_won_mean"])
+    elif "test_battle_won_mean" in m:
+        test = " test_won=%.3f" % m["test_battle_won_mean"]
+    return "t_env=%d episode=%d phase=%s eps=%.3f return=%.3f%s td=%s self_conf=%s" % (
+        m["t_env"], m["episode"], m["phase"], m.get("epsilon", 0), m.get("train_return_mean", 0),
+        test, "%.4g" % m["td_loss"] if "td_loss" in m else "-",
+        "%.3f" % m["self_confidence"] if "self_confidence" in m else "-")
+
+
+def _watch(client: Client, args) -> int:
+    run = client.run(args.run_id)
+    tty = sys.stdout.isatty()
+    for event in run.watch(from_start=not args.from_now):
+        if event["kind"] == "progress":
+            line = _progress_line(event["metrics"])
+            print(("\r" + line.ljust(120)) if tty else line, end="" if tty else "\n", flush=True)
+        elif event["kind"] == "phase_change":
+            print("%sphase -> %s%s" % ("\n" if tty else "", event["phase"],
+                                      " (manual)" if event["manual"] else ""), flush=True)
+        elif event["kind"] in ("finished", "failed"):
+            print("%srun %s %s %s" % ("\n" if tty else "", args.run_id,
+                                      event.get("state", "FAILED"), event.get("error", "")))
+    return 0 if run.state != "FAILED" else 1
+
+
+def _train(client: Client, args) -> int:
+    overrides = _overrides(args.set)
+    if args.t_max:
+        overrides["t_max"] = args.t_max
+    run = client.create_run(preset=args.preset, scenario=args.scenario, overrides=overrides,
+                            start=True)
+    print(run.run_id, flush=True)
+    if args.watch:
+        args.run_id, args.from_now = run.run_id, False
+        return _watch(client, args)
+    return 0
+
+
+def _runs(client: Client, args) -> int:
+    for r in client.runs():
+        print("%-10s %-10s %-12s %-22s t_env=%-9d phase=%s" % (
+            r["run_id"], r["state"], r["preset"], r["scenario"], r["t_env"], r["phase"]))
+    return 0
+
+
+def _eval(client: Client, args) -> int:
+    results = client.run(args.run_id).evaluate(mode=args.mode, episodes=args.episodes)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        for mode, r in results.items():
+            print("%s: episodes=%d battle_won_mean=%.3f return_mean=%.3f episode_length_mean=%.1f" % (
+                "CADP(C)" if mode == "c" else "CADP(D)", r["episodes"], r["battle_won_mean"],
+                r["return_mean"], r["episode_length_mean"]))
+    return 0
+
+
+def _act(client: Client, args) -> int:
+    run = client.run(args.run_id)
+    with client.create_environments(args.scenario, seed=args.seed) as envs:
+        envs.reset()
+        total, step, done = 0.0, 0, False
+        while not done:
+            r = run.act(envs, mode=args.mode, step=True)
+            total += float(r.batch.reward[0])
+            step += 1
+            print("step %d actions %s reward %.3f" % (step, r.actions[0].tolist(), r.batch.reward[0]))
+            done = bool(r.batch.done[0])
+        print("return %.3f battle_won %s" % (total, r.batch.info[0]["battle_won"]))
+    return 0
+
+
+def _attention(client: Client, args) -> int:
+    run = client.run(args.run_id)
+    with client.create_environments(args.scenario, seed=args.seed) as envs:
+        envs.reset()
+        att = run.attention(envs, mode=args.mode)[0]
+    np.set_printoptions(precision=3, suppress=True)
+    for h, m in enumerate(att):
+        print("head %d\n%s" % (h, m))
+    if args.out:
+        from cadp_client import plot
+        plot.attention_heatmap(att, args.out, title="%s %s confidence (%s)" % (
+            args.run_id, args.scenario, "CADP(C)" if args.mode == "c" else "CADP(D)"))
+        print("wrote %s" % args.out)
+    return 0
+
+
+def _plot(client: Client, args) -> int:
+    from cadp_client import plot
+    plot.learning_curves({rid: client.run(rid).metrics() for rid in args.run_ids}, args.out)
+    print("wrote %s" % args.out)
+    return 0
+
+
+def _export(client: Client, args) -> int:
+    client.run(args.run_id).export(args.out)
+    print("wrote %s" % args.out)
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cadp_client", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -110,6 +236,42 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fps", type=int, default=4)
     p.set_defaults(run=_render)
+    p = sub.add_parser("train", help="create and start a run")
+    p.add_argument("--preset", default="qmix_cadp")
+    p.add_argument("--scenario", default="combat/3m")
+    p.add_argument("--set", action="append", metavar="PATH=VALUE")
+    p.add_argument("--t_max", type=int, default=0)
+    p.add_argument("--watch", action="store_true")
+    p.set_defaults(run=_train)
+    p = sub.add_parser("watch", help="follow a run")
+    p.add_argument("run_id")
+    p.add_argument("--from_now", action="store_true", help="skip the run's past events")
+    p.set_defaults(run=_watch)
+    p = sub.add_parser("runs", help="list runs")
+    p.set_defaults(run=_runs)
+    p = sub.add_parser("eval", help="greedy test episodes")
+    p.add_argument("run_id")
+    p.add_argument("--mode", choices=["both", "c", "d"], default="both")
+    p.add_argument("--episodes", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=_eval)
+    for name, fn, default_mode in (("act", _act, "d"), ("attention", _attention, "c")):
+        p = sub.add_parser(name)
+        p.add_argument("run_id")
+        p.add_argument("--scenario", required=True)
+        p.add_argument("--mode", choices=["c", "d"], default=default_mode)
+        p.add_argument("--seed", type=int, default=0)
+        if name == "attention":
+            p.add_argument("--out", default="")
+        p.set_defaults(run=fn)
+    p = sub.add_parser("plot", help="learning curves of runs")
+    p.add_argument("run_ids", nargs="+")
+    p.add_argument("--out", default="learning_curves.png")
+    p.set_defaults(run=_plot)
+    p = sub.add_parser("export", help="export the decentralized policy (.npz)")
+    p.add_argument("run_id")
+    p.add_argument("--out", default="policy.npz")
+    p.set_defaults(run=_export)
     args = parser.parse_args(argv)
     try:
         with Client(args.address, timeout=args.timeout) as client:

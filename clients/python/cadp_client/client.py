@@ -223,6 +223,50 @@ class Client:
                  "options": dict(e.options), "episode_step": e.episode_step,
                  "needs_reset": e.needs_reset} for e in r.environments]
 
+    # ---- training runs ----
+
+    def presets(self) -> List[dict]:
+        """The presets: name, description and config (a dict with the RunConfig field names)."""
+        from google.protobuf import json_format
+        r = self._call(self._training.ListPresets, pb.training_pb2.ListPresetsRequest())
+        return [{"name": p.name, "description": p.description,
+                 "config": json_format.MessageToDict(p.config, preserving_proto_field_name=True)}
+                for p in r.presets]
+
+    def create_run(self, preset: str = "qmix_cadp", scenario: Optional[str] = None,
+                   overrides: Optional[Dict[str, object]] = None, config: Optional[dict] = None,
+                   start: bool = False) -> "Run":
+        """Creates a run from a preset, a partial config (a dict with RunConfig's field names,
+        e.g. {"agent": {"hidden_dim": 32}}) and field-path overrides ({"pruning.alpha": 0.5}).
+
+        >>> run = client.create_run(preset="qmix_cadp", scenario="combat/3m",
+        ...                         overrides={"t_max": 20000}, start=True)
+        """
+        from google.protobuf import json_format
+        from cadp_client.runs import Run
+        message = pb.training_pb2.RunConfig()
+        if config:
+            json_format.ParseDict(config, message)
+        if scenario is not None:
+            message.scenario = scenario
+        opts = {k: (str(v).lower() if isinstance(v, bool) else str(v))
+                for k, v in (overrides or {}).items()}
+        r = self._call(self._training.CreateRun, pb.training_pb2.CreateRunRequest(
+            preset=preset, config=message, overrides=opts, start=start), timeout=max(self.timeout, 60))
+        return Run(self, r.run.run_id)
+
+    def run(self, run_id: str) -> "Run":
+        """The run `run_id` (CadpError NOT_FOUND if unknown)."""
+        from cadp_client.runs import Run
+        self._call(self._training.GetRun, pb.training_pb2.GetRunRequest(run_id=run_id))
+        return Run(self, run_id)
+
+    def runs(self) -> List[dict]:
+        """Every run on the server (oldest first) as dicts (see cadp_client.runs.run_to_dict)."""
+        from cadp_client.runs import run_to_dict
+        r = self._call(self._training.ListRuns, pb.training_pb2.ListRunsRequest())
+        return [run_to_dict(x) for x in r.runs]
+
     def close(self) -> None:
         self._channel.close()
 

@@ -114,3 +114,69 @@ def focus_fire_actions(frame: dict, avail_actions, n_agents: int) -> List[int]:
         move = next((a for a in preference if mask[a]), None)
         actions.append(int(move) if move is not None else (1 if mask[1] else int(choices[0])))
     return actions
+
+
+def learning_curves(runs, path: str, title: str = "Test win rate") -> str:
+    """Writes a PNG of test win rate against t_env: for each run CADP(C) (solid) and CADP(D)
+    (dashed), or one curve for non-CADP runs, with the pruning start marked.
+
+    `runs` maps a label to a list of metrics records (Run.metrics() or metrics.jsonl lines); a
+    record's pruning start is where its phase first reads "pruning".
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (label, records) in enumerate(runs.items()):
+        color = colors[k % len(colors)]
+        curves = [("test_c_battle_won_mean", "-", " CADP(C)"), ("test_d_battle_won_mean", "--",
+                                                                  " CADP(D)"),
+                  ("test_battle_won_mean", "-", "")]
+        for key, style, suffix in curves:
+            points = [(r["t_env"], r[key]) for r in records if key in r]
+            if points:
+                xs, ys = zip(*points)
+                ax.plot(xs, ys, style, color=color, label=label + suffix)
+        start = next((r["t_env"] for r in records if r.get("phase") == "pruning"), None)
+        if start is not None:
+            ax.axvline(start, color=color, lw=0.8, ls=":", label="%s pruning starts" % label)
+    ax.set_xlabel("t_env (environment steps)")
+    ax.set_ylabel("test battle_won_mean")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def attention_heatmap(attention, path: str, title: str = "Confidence c_ij",
+                      agent_names: Optional[Sequence[str]] = None) -> str:
+    """Writes a PNG of confidence matrices [H, N, N] (or [N, N]): one heat map per head, rows the
+    advised agent i, columns the adviser j, as in the paper's attention figure."""
+    import numpy as np
+    plt = _pyplot()
+    a = np.asarray(attention, dtype=np.float32)
+    if a.ndim == 2:
+        a = a[None]
+    heads, n = a.shape[0], a.shape[1]
+    fig, axes = plt.subplots(1, heads, figsize=(3.2 * heads, 3.2), squeeze=False)
+    names = list(agent_names) if agent_names else ["a%d" % i for i in range(n)]
+    for h in range(heads):
+        ax = axes[0][h]
+        im = ax.imshow(a[h], vmin=0.0, vmax=1.0, cmap="viridis")
+        ax.set_title("head %d" % h, fontsize=9)
+        ax.set_xticks(range(n))
+        ax.set_yticks(range(n))
+        ax.set_xticklabels(names, fontsize=7)
+        ax.set_yticklabels(names, fontsize=7)
+        for i in range(n):
+            for j in range(n):
+                ax.text(j, i, "%.2f" % a[h, i, j], ha="center", va="center", fontsize=6,
+                        color="w" if a[h, i, j] < 0.5 else "k")
+    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8)
+    fig.suptitle(title)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,284 @@
+"""TrainingService and PolicyService end to end: the real server, the Python client, runs that
+train, pause, resume, survive SIGKILL, act in both modes, expose attention and export a policy
+that runs without the server."""
+import signal
+import threading
+import time
+
+import grpc
+import numpy as np
+import pytest
+
+from cadp_client import CadpError, Client
+from cadp_client.policy import DecentralizedPolicy
+from conftest import ServerProcess
+
+# Tiny networks and batches: runs of a few thousand steps finish in about a second.
+TINY = {"learner.batch_size": 4, "learner.buffer_size": 64, "agent.hidden_dim": 16,
+        "agent.attention_embed_dim": 8, "agent.attention_heads": 2, "mixer.embed_dim": 8,
+        "evaluation.test_interval": 1000, "evaluation.test_episodes": 2,
+        "log_interval_t_env": 500, "learner.target_update_interval_episodes": 20}
+
+
+def tiny(**extra):
+    out = dict(TINY)
+    out.update({k.replace("__", "."): v for k, v in extra.items()})
+    return out
+
+
+def expect_code(code, fn, *args, **kwargs):
+    with pytest.raises(CadpError) as e:
+        fn(*args, **kwargs)
+    assert e.value.code == code, e.value
+    return e.value
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A server with a finished tiny qmix_cadp run on combat/3m."""
+    server = ServerProcess(tmp_path_factory.mktemp("train"))
+    client = Client(server.address, timeout=30)
+    run = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=2500,
+                            pruning__start_t_env=1500), start=True)
+    info = run.wait(timeout=300)
+    assert info["state"] == "COMPLETED", info
+    yield server, client, run
+    client.close()
+    server.terminate()
+
+
+def test_presets_are_listed(trained):
+    _, client, _ = trained
+    names = [p["name"] for p in client.presets()]
+    for name in ("qmix_cadp", "vdn_cadp", "qplex_cadp", "qmix", "vdn", "qplex", "iql"):
+        assert name in names
+    qmix_cadp = next(p for p in client.presets() if p["name"] == "qmix_cadp")
+    assert qmix_cadp["config"]["agent"]["kind"] == "AGENT_KIND_CADP"
+
+
+def test_a_short_run_is_watched_to_its_end(trained):
+    _, client, run = trained
+    events = list(run.watch(from_start=True))
+    kinds = [e["kind"] for e in events]
+    assert "progress" in kinds and "evaluation" in kinds and "checkpoint" in kinds
+    assert kinds[-1] == "finished" and events[-1]["state"] == "COMPLETED"
+    assert [e for e in events if e["kind"] == "phase_change"][0]["phase"] == "pruning"
+    assert [e["sequence"] for e in events] == list(range(len(events)))
+    metrics = run.metrics()
+    assert metrics and metrics[-1]["t_env"] >= 2500
+    assert {"td_loss", "self_confidence", "test_c_battle_won_mean",
+            "test_d_battle_won_mean"} <= set().union(*metrics)
+    assert run.info()["latest_checkpoint_t_env"] >= 2500
+    assert any(r["run_id"] == run.run_id for r in client.runs())
+
+
+def test_evaluate_both_modes_with_recording(trained):
+    _, _, run = trained
+    results = run.evaluate(mode="both", episodes=2, record=True)
+    assert set(results) == {"c", "d"}
+    for r in results.values():
+        assert r["episodes"] == 2 and 0 <= r["battle_won_mean"] <= 1
+        rec = r["recorded"][0]
+        steps = len(rec["actions"]) // 3
+        assert len(rec["frames"]) == steps + 1
+        assert rec["attention"].shape == (steps, 2, 3, 3)
+    d = results["d"]["recorded"][0]["attention"]
+    np.testing.assert_array_equal(d, np.broadcast_to(np.eye(3), d.shape))
+
+
+def test_act_in_both_modes_and_attention(trained):
+    _, client, run = trained
+    with client.create_environments("combat/3m", seed=5) as envs:
+        envs.reset()
+        for mode in ("c", "d"):
+            r = run.act(envs, mode=mode, q_values=True, attention=True)
+            assert r.actions.shape == (1, 3)
+            assert r.q_values.shape == (1, 3, 9)
+            assert r.attention.shape == (1, 2, 3, 3)
+        c = run.attention(envs, mode="c")
+        assert c.shape == (1, 2, 3, 3)
+        np.testing.assert_allclose(c.sum(-1), 1.0, rtol=1e-5)
+        d = run.attention(envs, mode="d")
+        np.testing.assert_array_equal(d[0], np.broadcast_to(np.eye(3), (2, 3, 3)))
+        # Stepping through Act plays the episode out with valid actions.
+        done, steps = False, 0
+        while not done:
+            r = run.act(envs, mode="d", step=True)
+            done = bool(r.batch.done[0])
+            steps += 1
+        assert steps <= 60
+        expect_code(grpc.StatusCode.FAILED_PRECONDITION, run.act, envs)  # must reset first
+
+
+def q_trajectory(run, session, obs_seq, mode):
+    out = []
+    for t, obs in enumerate(obs_seq):
+        r = run.act_session(session, obs[None], reset=(t == 0), mode=mode, q_values=True)
+        out.append(r.q_values[0])
+    run.close_session(session)
+    return np.stack(out)
+
+
+def test_decentralized_q_of_agent_i_ignores_agent_j(trained):
+    _, _, run = trained
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, size=(12, 3, 30)).astype(np.float32)
+    perturbed = obs.copy()
+    perturbed[:, 2] = rng.uniform(-1, 1, size=(12, 30))  # agent j = 2 sees something else
+    d_a = q_trajectory(run, "dec-a", obs, "d")
+    d_b = q_trajectory(run, "dec-b", perturbed, "d")
+    np.testing.assert_array_equal(d_a[:, :2], d_b[:, :2])  # agents 0 and 1: bit-identical
+    assert not np.array_equal(d_a[:, 2], d_b[:, 2])
+    c_a = q_trajectory(run, "cen-a", obs, "c")
+    c_b = q_trajectory(run, "cen-b", perturbed, "c")
+    assert not np.array_equal(c_a[:, 0], c_b[:, 0])  # advice carries agent 2's observation
+
+
+def test_exported_policy_matches_the_server(trained, tmp_path):
+    _, _, run = trained
+    path = run.export(str(tmp_path / "policy.npz"))
+    policy = DecentralizedPolicy(path)
+    assert policy.layout["agent_kind"] == "cadp" and policy.n_agents == 3
+    assert "att.toqueries.weight" not in policy.tensors
+    rng = np.random.default_rng(1)
+    obs_seq = rng.uniform(-1, 1, size=(8, 3, 30)).astype(np.float32)
+    policy.reset(1)
+    for t, obs in enumerate(obs_seq):
+        served = run.act_session("export-check", obs[None], reset=(t == 0), q_values=True)
+        q = policy.q_values(obs[None])
+        np.testing.assert_allclose(q, served.q_values, rtol=1e-4, atol=1e-5)
+        policy.last_actions = served.actions.astype(np.int64)
+    # The decentralization holds for the numpy forward too.
+    a, b = DecentralizedPolicy(path), DecentralizedPolicy(path)
+    perturbed = obs_seq.copy()
+    perturbed[:, 0] += 1.0
+    for t in range(len(obs_seq)):
+        qa, qb = a.q_values(obs_seq[t]), b.q_values(perturbed[t])
+        np.testing.assert_array_equal(qa[0, 1:], qb[0, 1:])
+
+
+def test_pause_resume_set_phase_stop(trained):
+    _, client, _ = trained
+    run = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=10 ** 7), start=True)
+    info = run.set_phase("pruning")
+    assert info["phase"] == "pruning" and info["phase_manual"]
+    assert run.pause()["state"] == "PAUSED"
+    paused_at = run.info()["t_env"]
+    assert run.info()["latest_checkpoint_t_env"] == paused_at
+    assert run.resume()["state"] == "RUNNING"
+    assert run.stop()["state"] == "STOPPED"
+    assert run.info()["phase"] == "pruning"
+    run.delete()
+    expect_code(grpc.StatusCode.NOT_FOUND, run.info)
+
+
+def test_bad_inputs_get_their_codes(trained):
+    _, client, run = trained
+    expect_code(grpc.StatusCode.NOT_FOUND, client.create_run, "qmix_nope", "combat/3m")
+    err = expect_code(grpc.StatusCode.INVALID_ARGUMENT, client.create_run, "qmix_cadp",
+                      "combat/3m", overrides={"agent.hiden_dim": 3})
+    assert "agent.hiden_dim" in err.details
+    err = expect_code(grpc.StatusCode.INVALID_ARGUMENT, client.create_run, "qmix_cadp",
+                      "combat/3m", overrides={"learner.gamma": 7})
+    assert "learner.gamma" in err.details
+    expect_code(grpc.StatusCode.NOT_FOUND, client.create_run, "qmix_cadp", "combat/nope")
+    expect_code(grpc.StatusCode.NOT_FOUND, client.run, "run-999")
+    expect_code(grpc.StatusCode.INVALID_ARGUMENT, run.act_session, "bad", np.zeros((1, 3, 29)),
+                reset=True)
+    expect_code(grpc.StatusCode.NOT_FOUND, run.act_session, "never-started", np.zeros((1, 3, 30)))
+    fresh = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=1000))
+    expect_code(grpc.StatusCode.FAILED_PRECONDITION, fresh.act_session, "s", np.zeros((1, 3, 30)),
+                reset=True)  # a run without trained weights
+    expect_code(grpc.StatusCode.FAILED_PRECONDITION, fresh.pause)
+    with client.create_environments("matrix/penalty") as envs:
+        envs.reset()
+        expect_code(grpc.StatusCode.INVALID_ARGUMENT, run.act, envs)  # another scenario
+    rnn = client.create_run("qmix", "combat/3m", overrides=tiny(t_max=800), start=True)
+    rnn.wait(timeout=120)
+    expect_code(grpc.StatusCode.FAILED_PRECONDITION, rnn.act_session, "s", np.zeros((1, 3, 30)),
+                reset=True, mode="c")
+    expect_code(grpc.StatusCode.FAILED_PRECONDITION, rnn.set_phase, "pruning")
+
+
+def test_sessions_expire(fresh_server):
+    s = fresh_server("--session_ttl_s=0.3")
+    with Client(s.address, timeout=30) as c:
+        run = c.create_run("vdn_cadp", "combat/3m", overrides=tiny(t_max=800), start=True)
+        run.wait(timeout=120)
+        run.act_session("s", np.zeros((1, 3, 30)), reset=True)
+        run.act_session("s", np.zeros((1, 3, 30)))
+        time.sleep(0.6)
+        err = expect_code(grpc.StatusCode.NOT_FOUND, run.act_session, "s", np.zeros((1, 3, 30)))
+        assert "expired" in err.details
+
+
+def test_two_clients_watch_and_act_on_one_run(trained):
+    server, client, _ = trained
+    run = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=4000), start=True)
+    seen, errors = [], []
+
+    def watch():
+        try:
+            with Client(server.address, timeout=30) as other:
+                seen.extend(e["kind"] for e in other.run(run.run_id).watch())
+        except Exception as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    with Client(server.address, timeout=30) as actor:
+        mine = actor.run(run.run_id)
+        while mine.info()["t_env"] < 300:  # until the run has weights
+            pass
+        for _ in range(20):
+            r = mine.act_session("concurrent", np.zeros((2, 3, 30)), reset=True, mode="c")
+            assert r.actions.shape == (2, 3)
+    watcher.join(timeout=120)
+    assert not errors and seen and seen[-1] == "finished"
+
+
+def test_sigkill_mid_run_then_restart_continues_from_the_checkpoint(tmp_path):
+    data = tmp_path / "data"
+    first = ServerProcess(data)
+    with Client(first.address, timeout=30) as c:
+        run = c.create_run("qmix_cadp", "combat/3m", overrides=tiny(
+            t_max=10 ** 7, checkpoint__interval_t_env=400), start=True)
+        while run.info()["latest_checkpoint_t_env"] < 800:
+            time.sleep(0.05)
+        run_id = run.run_id
+    first.proc.send_signal(signal.SIGKILL)
+    first.proc.wait(timeout=10)
+    second = ServerProcess(data)
+    try:
+        with Client(second.address, timeout=30) as c:
+            info = c.run(run_id).info()
+            assert info["state"] == "PAUSED"
+            assert info["t_env"] == info["latest_checkpoint_t_env"] >= 800
+            assert all(m["t_env"] <= info["t_env"] for m in c.run(run_id).metrics())
+            restored_at = info["t_env"]
+            run = c.run(run_id)
+            run.resume()
+            while run.info()["t_env"] < restored_at + 500:
+                time.sleep(0.05)
+            assert run.stop()["state"] == "STOPPED"
+    finally:
+        second.terminate()
+
+
+def test_sigterm_checkpoints_and_pauses_running_runs(tmp_path):
+    data = tmp_path / "data"
+    first = ServerProcess(data)
+    with Client(first.address, timeout=30) as c:
+        run = c.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=10 ** 7), start=True)
+        while run.info()["t_env"] < 300:
+            time.sleep(0.05)
+        run_id = run.run_id
+    assert first.terminate() == 0
+    second = ServerProcess(data)
+    try:
+        with Client(second.address, timeout=30) as c:
+            info = c.run(run_id).info()
+            assert info["state"] == "PAUSED"
+            assert info["latest_checkpoint_t_env"] == info["t_env"] >= 300
+    finally:
+        second.terminate()
