@@ -40,3 +40,10 @@ if(CADP_BUILD_TESTS)
   gtest_discover_tests(learner_oracle_test DISCOVERY_TIMEOUT 60
                        PROPERTIES LABELS "learners;oracle;unit" FIXTURES_REQUIRED learner_oracle)
 endif()
+if(CADP_BUILD_BENCHMARKS)
+  add_executable(bench_learner_step ${PROJECT_SOURCE_DIR}/bench/bench_learner_step.cc)
+  target_link_libraries(bench_learner_step PRIVATE cadp_learners)
+  target_compile_definitions(bench_learner_step PRIVATE
+      CADP_BENCH_TORCH_SCRIPT="${PROJECT_SOURCE_DIR}/bench/bench_learner_step_torch.py")
+  cadp_warnings(bench_learner_step)
+endif()
