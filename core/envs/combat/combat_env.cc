@@ -338,6 +338,8 @@ void CombatEnv::DoReset() {
     SpawnFixed();
   }
   SortAllies();
+  allies_have_healer_ = false;
+  for (int i = 0; i < n_agents_; ++i) allies_have_healer_ |= units_[i].stats->healer;
   const bool v2 = scenario_.generated;
   for (Unit& u : units_) {
     const UnitStats& s = *u.stats;
@@ -671,7 +673,8 @@ void CombatEnv::Fire(int attacker, int target) {
   Damage(attacker, t, HitDamage(s, t), s.hits);
 }
 
-int CombatEnv::NearestTarget(int index, float max_edge_distance, bool scan) const {
+int CombatEnv::NearestTarget(int index, float max_edge_distance, bool scan,
+                             bool healers_only) const {
   // The nearest opposing unit that `index` can hit within max_edge_distance. With scan, the
   // distance runs from the scanner's centre to the candidate's edge (SMAClite's model of SC2
   // target acquisition); otherwise edge to edge (weapon range).
@@ -682,7 +685,7 @@ int CombatEnv::NearestTarget(int index, float max_edge_distance, bool scan) cons
   float best_d = max_edge_distance;
   for (int i = first; i < last; ++i) {
     const Unit& v = units_[i];
-    if (!v.alive || !CanHit(u, v)) continue;
+    if (!v.alive || !CanHit(u, v) || (healers_only && !v.stats->healer)) continue;
     const float reach = best_d + own + v.stats->radius;  // centre distance that would qualify
     const float dx = v.x - u.x, dy = v.y - u.y;
     const float d2 = dx * dx + dy * dy;
@@ -738,6 +741,15 @@ void CombatEnv::EnemyAi(int index) {
     }
   }
   const float scan = u.stats->scan_range;
+  if (allies_have_healer_ && u.stats->hits_air &&
+      (u.target < 0 || !units_[u.target].stats->healer)) {
+    // Healers first (SMAClite's observation of SMAC's AI): a medivac within scan range wins.
+    const int healer = NearestTarget(index, scan, true, true);
+    if (healer >= 0) {
+      u.target = healer;
+      return;
+    }
+  }
   if (u.target >= 0) {
     const Unit& t = units_[u.target];
     const float d = EdgeDist(u, t);

@@ -171,7 +171,7 @@ class CombatEnv final : public Environment {
   void Tick();
   void EnemyAi(int index);
   void HealerAi(int index);
-  int NearestTarget(int index, float max_edge_distance, bool scan) const;
+  int NearestTarget(int index, float max_edge_distance, bool scan, bool healers_only = false) const;
   void ActOrder(int index, bool alive_at_tick_start);
   void MoveToward(int index, float gx, float gy, float max_dist);
   void TryMove(Unit& u, float dx, float dy, const PathingGrid* grid);
@@ -199,6 +199,7 @@ class CombatEnv final : public Environment {
   int8_t ally_type_index_[kNumUnitTypes];
   int8_t enemy_type_index_[kNumUnitTypes];
   float max_reward_ = 0;
+  bool allies_have_healer_ = false;
   std::vector<Unit> units_;
   std::vector<int32_t> last_actions_;  // per agent, -1 before the first step
   std::vector<uint8_t> alive_at_start_;
