@@ -673,5 +673,24 @@ TEST(CombatRewardTest, MaxRewardIsFixedByTheCreationSeed) {
   EXPECT_GE(scale, 10 * 11 + 200 + 11 * 150);  // the smallest protoss team: all zealots
 }
 
+TEST_F(MechanicsTest, EnemiesPreferMedivacsWithinScanRange) {
+  scenario_ = Duel(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  scenario_.groups = {{true, UnitType::kMarine, 1, 4, 4},
+                      {true, UnitType::kMedivac, 1, 6, 4},
+                      {false, UnitType::kMarauder, 1, 28, 28},
+                      {false, UnitType::kMarine, 1, 28, 20}};
+  auto env = MakeCombatEnv(scenario_, EnvironmentOptions(), 1);
+  ASSERT_TRUE(env.ok());
+  env_ = std::move(env).value();
+  env_->Reset();
+  Place(0, 10, 10);     // allied marine: 2 from the enemy marine
+  Place(1, 10, 15.5f);  // allied medivac: 3.5 from the enemy marine, within its scan range
+  Place(2, 14, 13.5f);  // enemy marauder: cannot hit air
+  Place(3, 10, 12);     // enemy marine
+  env_->TickForTest();
+  EXPECT_EQ(U(3).target, 1) << "the marine goes for the medivac";
+  EXPECT_EQ(U(2).target, 0) << "the marauder cannot: it takes the marine";
+}
+
 }  // namespace
 }  // namespace cadp::combat
