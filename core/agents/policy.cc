@@ -71,9 +71,10 @@ absl::StatusOr<std::shared_ptr<const Policy>> Policy::Create(const AgentConfig& 
 }
 
 template <typename T>
-std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<T>& network) {
+std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<T>& params) {
   std::vector<NamedTensor> tensors;
-  for (const auto& p : network.NamedParameters()) {
+  tensors.reserve(params.size());
+  for (const auto& p : params) {
     NamedTensor t;
     t.name = p.name;
     t.shape = p.param->shape;
@@ -83,7 +84,13 @@ std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<T>& network) {
     }
     tensors.push_back(std::move(t));
   }
-  auto policy = Create(network.config(), network.layout(), std::move(tensors));
+  return tensors;
+}
+
+template <typename T>
+std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<T>& network) {
+  auto policy =
+      Create(network.config(), network.layout(), ToNamedTensors(network.NamedParameters()));
   CADP_CHECK(policy.ok()) << policy.status();
   return *std::move(policy);
 }
@@ -287,6 +294,8 @@ std::vector<NamedTensor> Policy::ExportDecentralized() const {
   return out;
 }
 
+template std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<float>&);
+template std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<double>&);
 template std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<float>&);
 template std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<double>&);
 

@@ -40,6 +40,10 @@ struct NamedTensor {
   std::vector<float> data;  // row-major
 };
 
+// A parameter list's values as float32 NamedTensors (names and PyTorch shapes kept).
+template <typename T>
+std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<T>& params);
+
 class Policy {
  public:
   // From an agent's full parameter list (every name of AgentNetwork::AppendParameters with its

@@ -99,19 +99,7 @@ void BasicQLearner<T>::UpdateTargets() {
 
 template <typename T>
 std::shared_ptr<const Policy> BasicQLearner<T>::Snapshot() const {
-  std::vector<NamedTensor> tensors;
-  tensors.reserve(agent_params_.size());
-  for (const auto& p : agent_params_) {
-    NamedTensor t;
-    t.name = p.name;
-    t.shape = p.param->shape;
-    t.data.resize(p.param->value.size());
-    for (Index k = 0; k < p.param->value.size(); ++k) {
-      t.data[k] = static_cast<float>(p.param->value.data()[k]);
-    }
-    tensors.push_back(std::move(t));
-  }
-  auto policy = Policy::Create(agent_config_, agent_->layout(), std::move(tensors));
+  auto policy = Policy::Create(agent_config_, agent_->layout(), ToNamedTensors(agent_params_));
   CADP_CHECK(policy.ok()) << policy.status();
   return *std::move(policy);
 }
@@ -304,23 +292,8 @@ LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, doubl
   }
   ComputeTargets(batch);
 
-  nn::Var<T> taken = nn::Reshape(nn::GatherCols(nn::SliceRows(out.q, 0, TB * N), actions_idx_), TB,
-                                 static_cast<Index>(N));
-  nn::Var<T> q_tot = taken;
-  nn::Var<T> regularizer;
-  if (mixer_) {
-    MixerInput<T> in;
-    in.agent_qs = taken;
-    in.states = tape_.InputRef(&states_cur_);
-    if (mixer_->needs_actions()) {
-      FillTakenActionInputs(q, TB);
-      in.actions_onehot = &cur_onehot_;
-      in.max_agent_qs = &max_qs_;
-    }
-    auto mixed = mixer_->Forward(tape_, in);
-    q_tot = mixed.q_tot;
-    regularizer = mixed.regularizer;
-  }
+  const MixerOutput<T> mixed = MixTaken(out.q, TB);
+  const nn::Var<T> q_tot = mixed.q_tot, regularizer = mixed.regularizer;
   const nn::Matrix<T>* td_mask = &mask_;
   if (!mixer_) {
     mask_agents_ = mask_.replicate(1, N);
@@ -385,43 +358,40 @@ LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, doubl
 }
 
 template <typename T>
-void BasicQLearner<T>::FillTakenActionInputs(const nn::Matrix<T>& q, Index transitions) {
+MixerOutput<T> BasicQLearner<T>::MixTaken(nn::Var<T> q_all, Index transitions) {
   const int N = spec_.n_agents, A = spec_.n_actions;
-  cur_onehot_.setZero(transitions, static_cast<Index>(N) * A);
-  max_qs_.resize(transitions, N);
-  for (Index r = 0; r < transitions * N; ++r) {
-    cur_onehot_(r / N, (r % N) * A + actions_idx_[r]) = T(1);
-    max_qs_(r / N, r % N) = q(r, ArgmaxAvail(q, avail_, r));
+  nn::Var<T> taken = nn::Reshape(
+      nn::GatherCols(nn::SliceRows(q_all, 0, transitions * N), actions_idx_), transitions, N);
+  if (!mixer_) return {taken, nn::Var<T>()};
+  MixerInput<T> in;
+  in.agent_qs = taken;
+  in.states = tape_.InputRef(&states_cur_);
+  if (mixer_->needs_actions()) {
+    const nn::Matrix<T>& q = q_all.value();
+    cur_onehot_.setZero(transitions, static_cast<Index>(N) * A);
+    max_qs_.resize(transitions, N);
+    for (Index r = 0; r < transitions * N; ++r) {
+      cur_onehot_(r / N, (r % N) * A + actions_idx_[r]) = T(1);
+      max_qs_(r / N, r % N) = q(r, ArgmaxAvail(q, avail_, r));
+    }
+    in.actions_onehot = &cur_onehot_;
+    in.max_agent_qs = &max_qs_;
   }
+  return mixer_->Forward(tape_, in);
 }
 
 template <typename T>
 std::vector<double> BasicQLearner<T>::MixedQValues(const EpisodeBatch& batch) {
   PrepareBatch(batch);
-  const int B = batch.batch_size, Tm = batch.max_t, N = spec_.n_agents;
+  const int B = batch.batch_size, Tm = batch.max_t;
   const Index TB = static_cast<Index>(Tm) * B;
   tape_.Reset();
   tape_.set_grad_enabled(false);
   auto out =
       agent_->Forward(tape_, tape_.InputRef(&x_), tape_.InputRef(&h0_), Tm + 1, B,
                       ExecutionMode::kCentralized, key_mask_.size() > 0 ? &key_mask_ : nullptr);
-  const nn::Matrix<T>& q = out.q.value();
-  nn::Var<T> taken = nn::Reshape(nn::GatherCols(nn::SliceRows(out.q, 0, TB * N), actions_idx_), TB,
-                                 static_cast<Index>(N));
-  nn::Matrix<T> tot;
-  if (mixer_) {
-    MixerInput<T> in;
-    in.agent_qs = taken;
-    in.states = tape_.InputRef(&states_cur_);
-    if (mixer_->needs_actions()) {
-      FillTakenActionInputs(q, TB);
-      in.actions_onehot = &cur_onehot_;
-      in.max_agent_qs = &max_qs_;
-    }
-    tot = mixer_->Forward(tape_, in).q_tot.value();
-  } else {
-    tot = taken.value().rowwise().sum();
-  }
+  const nn::Matrix<T>& q_tot = MixTaken(out.q, TB).q_tot.value();
+  const nn::Matrix<T> tot = mixer_ ? q_tot : nn::Matrix<T>(q_tot.rowwise().sum());
   tape_.set_grad_enabled(true);
   std::vector<double> values(static_cast<size_t>(TB));
   for (int b = 0; b < B; ++b) {

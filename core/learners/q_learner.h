@@ -113,8 +113,9 @@ class BasicQLearner {
   BasicQLearner() = default;
   void PrepareBatch(const EpisodeBatch& batch);
   void ComputeTargets(const EpisodeBatch& batch);
-  // QPLEX's inputs for the taken actions: one-hot joint action and max_a Q_i (detached).
-  void FillTakenActionInputs(const nn::Matrix<T>& q, nn::Index transitions);
+  // Q_tot of the taken actions at slots 0..T-1 (the taken Q [TB, N] itself for IQL), from the
+  // online Q-values of all slots; fills QPLEX's one-hot joint action and max_a Q_i (detached).
+  MixerOutput<T> MixTaken(nn::Var<T> q_all, nn::Index transitions);
 
   AgentConfig agent_config_;
   MixerConfig mixer_config_;
