@@ -154,7 +154,7 @@ TEST(AgentNetworkTest, GradientsMatchFiniteDifferences) {
 
 // Decentralization is real: perturbing agent j's observations over a whole episode leaves agent
 // i's decentralized Q-values bit-identical and changes its centralized ones.
-TEST(AgentNetworkTest, DecentralizedQOfAgentIIgnoresAgentJ) {
+TEST(DecentralizationTest, PerturbingAgentJLeavesAgentIsDecentralizedQBitIdentical) {
   for (AdvicePath path : {AdvicePath::kHead, AdvicePath::kRecurrent}) {
     Rng rng(11);
     const int N = 4, A = 5, O = 6, steps = 10, H = 16;
