@@ -528,26 +528,36 @@ void GruBackward(Tape<T>& tape, Node<T>& n) {
 // loops: dot products over the E contiguous features of a head, and axpy updates that the
 // compiler vectorizes. No per-block Eigen expression overhead.
 
-template <typename T>
+// Each helper and kernel takes the head size as a template argument kDim when it is one of the
+// common sizes (8, 16, 32, 64: fully unrolled, vectorized loops), or 0 and the runtime size n.
+
+template <int kDim, typename T>
 T Dot(const T* a, const T* b, Index n) {
-  using Vec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
-  return Eigen::Map<const Vec>(a, n).dot(Eigen::Map<const Vec>(b, n));
+  if constexpr (kDim > 0) {
+    using Vec = Eigen::Matrix<T, 1, kDim>;
+    return Eigen::Map<const Vec>(a).dot(Eigen::Map<const Vec>(b));
+  } else {
+    using Vec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
+    return Eigen::Map<const Vec>(a, n).dot(Eigen::Map<const Vec>(b, n));
+  }
 }
 
 // y[0..n) += alpha * x[0..n).
-template <typename T>
+template <int kDim, typename T>
 void Axpy(T alpha, const T* __restrict x, T* __restrict y, Index n) {
-  for (Index e = 0; e < n; ++e) y[e] += alpha * x[e];
+  const Index m = kDim > 0 ? kDim : n;
+  for (Index e = 0; e < m; ++e) y[e] += alpha * x[e];
 }
 
 // out[0..n) = sum_j w[j] * rows[j * stride .. + n) for j < count, then stored into dst (assign
 // when `assign`, else add).
-template <typename T>
-void WeightedRowSum(const T* w, const T* rows, Index stride, Index count, Index n, bool assign,
+template <int kDim, typename T>
+void WeightedRowSum(const T* w, const T* rows, Index stride, Index count, Index n_dim, bool assign,
                     T* __restrict tmp, T* __restrict dst) {
+  const Index n = kDim > 0 ? kDim : n_dim;
   for (Index e = 0; e < n; ++e) tmp[e] = 0;
   for (Index j = 0; j < count; ++j) {
-    if (w[j] != T(0)) Axpy(w[j], rows + j * stride, tmp, n);
+    if (w[j] != T(0)) Axpy<kDim>(w[j], rows + j * stride, tmp, n);
   }
   if (assign) {
     for (Index e = 0; e < n; ++e) dst[e] = tmp[e];
@@ -558,11 +568,11 @@ void WeightedRowSum(const T* w, const T* rows, Index stride, Index count, Index 
 
 // AttentionWeights: in = {q, k}; i = {group, heads, head_dim}; s[0] = scale;
 // aux[0] = dL of one block [group, group] and its transpose, aux[1] = a row scratch.
-template <typename T>
-void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
+template <int kDim, typename T>
+void AttentionWeightsBackwardImpl(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& q = tape.value(n.in[0]);
   const Mat<T>& k = tape.value(n.in[1]);
-  const Index group = n.i[0], heads = n.i[1], dim = n.i[2];
+  const Index group = n.i[0], heads = n.i[1], dim = kDim > 0 ? kDim : n.i[2];
   const Index groups = q.rows() / group, width = q.cols();
   const T scale = n.s[0];
   const bool need_q = tape.requires_grad(n.in[0]);
@@ -595,9 +605,11 @@ void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
         const Index off = base + i * width;
         // dq_i = sum_j dl_ij k_j; dk_i = sum_j dl_ji q_j.
         if (need_q)
-          WeightedRowSum(dl + i * group, k.data() + base, width, group, dim, q_ow, tmp, gq + off);
+          WeightedRowSum<kDim>(dl + i * group, k.data() + base, width, group, dim, q_ow, tmp,
+                               gq + off);
         if (need_k)
-          WeightedRowSum(dlt + i * group, q.data() + base, width, group, dim, k_ow, tmp, gk + off);
+          WeightedRowSum<kDim>(dlt + i * group, q.data() + base, width, group, dim, k_ow, tmp,
+                               gk + off);
       }
     }
   }
@@ -606,11 +618,11 @@ void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
 
 // AttentionApply: in = {c, v}; i = {group, heads, head_dim}; aux[0] = c^T of one block,
 // aux[1] = a row scratch.
-template <typename T>
-void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
+template <int kDim, typename T>
+void AttentionApplyBackwardImpl(Tape<T>& tape, Node<T>& n) {
   const Mat<T>& c = tape.value(n.in[0]);
   const Mat<T>& v = tape.value(n.in[1]);
-  const Index group = n.i[0], heads = n.i[1], dim = n.i[2];
+  const Index group = n.i[0], heads = n.i[1], dim = kDim > 0 ? kDim : n.i[2];
   const Index groups = v.rows() / group, width = v.cols();
   const bool need_c = tape.requires_grad(n.in[0]);
   const bool need_v = tape.requires_grad(n.in[1]);
@@ -632,7 +644,7 @@ void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
           T* gci = gc + ((g * heads + h) * group + i) * group;
           const T* dzi = dz + base + i * width;
           for (Index j = 0; j < group; ++j) {
-            const T d = Dot(dzi, v.data() + base + j * width, dim);
+            const T d = Dot<kDim>(dzi, v.data() + base + j * width, dim);
             gci[j] = c_ow ? d : gci[j] + d;
           }
         }
@@ -643,13 +655,93 @@ void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
           for (Index j = 0; j < group; ++j) ct[j * group + i] = cb[i * group + j];
         }
         for (Index j = 0; j < group; ++j) {
-          WeightedRowSum(ct + j * group, dz + base, width, group, dim, v_ow, tmp,
-                         gv + base + j * width);
+          WeightedRowSum<kDim>(ct + j * group, dz + base, width, group, dim, v_ow, tmp,
+                               gv + base + j * width);
         }
       }
     }
   }
   tape.AddGemmFlops(groups * heads * group, dim, group * ((need_c ? 1 : 0) + (need_v ? 1 : 0)));
+}
+
+// Calls fn<kDim>(args...) with the head size `dim` as a template argument when it is common.
+#define CADP_NN_DISPATCH_HEAD_DIM(dim, fn, ...) \
+  switch (dim) {                                \
+    case 8:                                     \
+      fn<8>(__VA_ARGS__);                       \
+      break;                                    \
+    case 16:                                    \
+      fn<16>(__VA_ARGS__);                      \
+      break;                                    \
+    case 32:                                    \
+      fn<32>(__VA_ARGS__);                      \
+      break;                                    \
+    case 64:                                    \
+      fn<64>(__VA_ARGS__);                      \
+      break;                                    \
+    default:                                    \
+      fn<0>(__VA_ARGS__);                       \
+  }
+
+template <typename T>
+void AttentionWeightsBackward(Tape<T>& tape, Node<T>& n) {
+  CADP_NN_DISPATCH_HEAD_DIM(n.i[2], AttentionWeightsBackwardImpl, tape, n);
+}
+
+template <typename T>
+void AttentionApplyBackward(Tape<T>& tape, Node<T>& n) {
+  CADP_NN_DISPATCH_HEAD_DIM(n.i[2], AttentionApplyBackwardImpl, tape, n);
+}
+
+// Forward loops: c [G*heads*group, group] from q, k; z [G*group, heads*dim] from c, v.
+template <int kDim, typename T>
+void AttentionWeightsForwardImpl(const Mat<T>& qv, const Mat<T>& kv, Index group, Index heads,
+                                 Index dim_runtime, T scale, const Mat<T>* key_mask, Mat<T>* out) {
+  const Index dim = kDim > 0 ? kDim : dim_runtime;
+  const Index width = qv.cols(), groups = qv.rows() / group;
+  constexpr T kNegInf = -std::numeric_limits<T>::infinity();
+  for (Index g = 0; g < groups; ++g) {
+    for (Index h = 0; h < heads; ++h) {
+      const Index base = g * group * width + h * dim;
+      for (Index i = 0; i < group; ++i) {
+        T* c = out->data() + ((g * heads + h) * group + i) * group;
+        const T* qi = qv.data() + base + i * width;
+        T max = kNegInf;
+        for (Index j = 0; j < group; ++j) {
+          const bool keep = key_mask == nullptr || i == j || (*key_mask)(g * group + j, 0) != T(0);
+          c[j] = keep ? Dot<kDim>(qi, kv.data() + base + j * width, dim) * scale : kNegInf;
+          max = std::max(max, c[j]);
+        }
+        T total = 0;
+        for (Index j = 0; j < group; ++j) {
+          c[j] = std::exp(c[j] - max);
+          total += c[j];
+        }
+        const T inv = T(1) / total;
+        for (Index j = 0; j < group; ++j) c[j] *= inv;
+      }
+    }
+  }
+}
+
+template <int kDim, typename T>
+void AttentionApplyForwardImpl(const Mat<T>& cv, const Mat<T>& vv, Index group, Index heads,
+                               Index dim_runtime, Mat<T>* out) {
+  const Index dim = kDim > 0 ? kDim : dim_runtime;
+  const Index width = vv.cols(), groups = vv.rows() / group;
+  out->setZero();
+  for (Index g = 0; g < groups; ++g) {
+    for (Index h = 0; h < heads; ++h) {
+      const Index base = g * group * width + h * dim;
+      for (Index i = 0; i < group; ++i) {
+        const T* ci = cv.data() + ((g * heads + h) * group + i) * group;
+        T* zi = out->data() + base + i * width;
+        for (Index j = 0; j < group; ++j) {
+          Axpy<kDim>(ci[j], vv.data() + base + j * width, zi, dim);
+        }
+      }
+    }
+  }
 }
 
 }  // namespace
@@ -1153,32 +1245,8 @@ Var<T> AttentionWeights(Var<T> q, Var<T> k, Index group, Index heads, T scale,
   n.s[0] = scale;
   n.aux.resize(2);
   n.value.resize(groups * heads * group, group);
-  const Mat<T>& qv = q.value();
-  const Mat<T>& kv = k.value();
-  const Index width = qv.cols();
-  constexpr T kNegInf = -std::numeric_limits<T>::infinity();
-  for (Index g = 0; g < groups; ++g) {
-    for (Index h = 0; h < heads; ++h) {
-      const Index base = g * group * width + h * dim;
-      for (Index i = 0; i < group; ++i) {
-        T* c = n.value.data() + ((g * heads + h) * group + i) * group;
-        const T* qi = qv.data() + base + i * width;
-        T max = kNegInf;
-        for (Index j = 0; j < group; ++j) {
-          const bool keep = key_mask == nullptr || i == j || (*key_mask)(g * group + j, 0) != T(0);
-          c[j] = keep ? Dot(qi, kv.data() + base + j * width, dim) * scale : kNegInf;
-          max = std::max(max, c[j]);
-        }
-        T total = 0;
-        for (Index j = 0; j < group; ++j) {
-          c[j] = std::exp(c[j] - max);
-          total += c[j];
-        }
-        const T inv = T(1) / total;
-        for (Index j = 0; j < group; ++j) c[j] *= inv;
-      }
-    }
-  }
+  CADP_NN_DISPATCH_HEAD_DIM(dim, AttentionWeightsForwardImpl, q.value(), k.value(), group, heads,
+                            dim, scale, key_mask, &n.value);
   tape.AddGemmFlops(groups * heads * group, group, dim);
   return out;
 }
@@ -1198,20 +1266,8 @@ Var<T> AttentionApply(Var<T> c, Var<T> v, Index group, Index heads) {
   n.i[1] = heads;
   n.i[2] = dim;
   n.value.resize(v.rows(), v.cols());
-  const Mat<T>& cv = c.value();
-  const Mat<T>& vv = v.value();
-  const Index width = vv.cols();
-  n.value.setZero();
-  for (Index g = 0; g < groups; ++g) {
-    for (Index h = 0; h < heads; ++h) {
-      const Index base = g * group * width + h * dim;
-      for (Index i = 0; i < group; ++i) {
-        const T* ci = cv.data() + ((g * heads + h) * group + i) * group;
-        T* zi = n.value.data() + base + i * width;
-        for (Index j = 0; j < group; ++j) Axpy(ci[j], vv.data() + base + j * width, zi, dim);
-      }
-    }
-  }
+  CADP_NN_DISPATCH_HEAD_DIM(dim, AttentionApplyForwardImpl, c.value(), v.value(), group, heads, dim,
+                            &n.value);
   tape.AddGemmFlops(groups * heads * group, dim, group);
   return out;
 }

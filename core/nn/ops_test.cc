@@ -259,6 +259,24 @@ TEST(OpsGradTest, CheckerDetectsAWrongBackward) {
   EXPECT_GT(r.max_error, 0.1);
 }
 
+// Head sizes 8, 16, 32 and 64 run compile-time-sized kernels; check each against the generic one.
+TEST(OpsGradTest, AttentionFixedHeadSizes) {
+  Rng rng(19);
+  for (Index dim : {8, 16, 32, 64}) {
+    const MatrixD q = RandomMatrix(2 * 3, 2 * dim, &rng, -0.5, 0.5);
+    const MatrixD k = RandomMatrix(2 * 3, 2 * dim, &rng, -0.5, 0.5);
+    const MatrixD v = RandomMatrix(2 * 3, 2 * dim, &rng);
+    EXPECT_GRADS_OK(
+        [](Tape<double>&, const In& x) {
+          return AttentionApply(AttentionWeights(x[0], x[1], 3, 2, 0.3), x[2], 3, 2);
+        },
+        {q, k, v});
+    EXPECT_GRADS_OK(
+        [](Tape<double>&, const In& x) { return Log(AttentionWeights(x[0], x[1], 3, 2, 0.3)); },
+        {q, k});
+  }
+}
+
 TEST(OpsTest, AttentionWeightsMatchAReferenceLoop) {
   Rng rng(16);
   const Index group = 4, groups = 3, heads = 2, dim = 3;
