@@ -20,7 +20,7 @@ endif()
 
 if(CADP_BUILD_TESTS)
   cadp_test(NAME nn_test
-            SOURCES ops_test.cc layers_test.cc optim_test.cc serialize_test.cc
+            SOURCES ops_test.cc layers_test.cc optim_test.cc serialize_test.cc composite_test.cc
             LIBS cadp_nn
             LABELS nn gradcheck)
 endif()
