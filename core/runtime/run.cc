@@ -354,6 +354,12 @@ void Run::Work() {
       checkpoint_result_ = written.ok() ? *written : -1;
     }
     if (stop || pause || t_env > config_.t_max) {
+      if (!stop && !pause) {
+        // The end of training: log what happened since the last record.
+        if (absl::Status st = EvaluateAndLog(false, /*force_log=*/true); !st.ok()) {
+          CADP_LOG(ERROR) << "run " << run_id_ << ": final log failed: " << st;
+        }
+      }
       if (auto written = WriteCheckpoint(); !written.ok()) {
         CADP_LOG(ERROR) << "run " << run_id_ << ": checkpoint failed: " << written.status();
       }
@@ -452,7 +458,7 @@ absl::Status Run::Iterate() {
              Json::Object({{"phase", PhaseName(Phase::kPruning)}, {"manual", false}}));
   }
   const bool evaluate = t_env - last_test_t_ >= config_.evaluation.test_interval;
-  RETURN_IF_ERROR(EvaluateAndLog(evaluate));
+  RETURN_IF_ERROR(EvaluateAndLog(evaluate, /*force_log=*/false));
   if (config_.checkpoint.interval_t_env > 0 &&
       t_env - last_checkpoint_t_ >= config_.checkpoint.interval_t_env) {
     RETURN_IF_ERROR(WriteCheckpoint().status());
@@ -460,7 +466,7 @@ absl::Status Run::Iterate() {
   return absl::OkStatus();
 }
 
-absl::Status Run::EvaluateAndLog(bool evaluate) {
+absl::Status Run::EvaluateAndLog(bool evaluate, bool force_log) {
   int64_t t_env, episode;
   Phase phase;
   std::shared_ptr<const Policy> policy;
@@ -509,7 +515,8 @@ absl::Status Run::EvaluateAndLog(bool evaluate) {
     window_.test = test;
     tested_once_ = true;
   }
-  if (t_env - last_log_t_ < config_.log_interval_t_env) return absl::OkStatus();
+  if (!force_log && t_env - last_log_t_ < config_.log_interval_t_env) return absl::OkStatus();
+  if (force_log && t_env == last_log_t_) return absl::OkStatus();  // nothing new
   last_log_t_ = t_env;
   const EpsilonSchedule schedule(config_.exploration.epsilon_start,
                                  config_.exploration.epsilon_finish,

@@ -148,7 +148,9 @@ class Run {
   absl::Status Init();
   void Work();
   absl::Status Iterate();
-  absl::Status EvaluateAndLog(bool evaluate);
+  // Evaluates when asked, and appends a metrics record every log interval (or now, with
+  // force_log).
+  absl::Status EvaluateAndLog(bool evaluate, bool force_log);
   absl::StatusOr<int64_t> WriteCheckpoint();
   absl::Status LoadCheckpoint(const std::string& path);
   void PublishSnapshot();

@@ -78,3 +78,34 @@ def test_bytes_encoding_is_base64_in_json(server):
     import struct
     data = base64.b64decode(reset["batch"]["observations"]["data"])
     assert struct.unpack("<2f", data) == (1.0, 1.0)
+
+
+def test_a_run_from_json_watch_act_and_attention(fresh_server):
+    server = fresh_server()
+    created = call(server, "cadp.v1.TrainingService/CreateRun", {
+        "preset": "qmix_cadp", "config": {"scenario": "combat/3m", "tMax": "2000"},
+        "overrides": {"learner.batch_size": "4", "evaluation.test_episodes": "2",
+                      "agent.hidden_dim": "16"}, "start": True})
+    run_id = created["run"]["runId"]
+    assert created["run"]["state"] in ("RUN_STATE_RUNNING", "RUN_STATE_COMPLETED")
+    proc = buf_curl(server, "cadp.v1.TrainingService/WatchRun",
+                    {"runId": run_id, "fromStart": True}, "--timeout", "300s")
+    assert proc.returncode == 0, proc.stderr
+    assert '"progress"' in proc.stdout and '"finished"' in proc.stdout
+    env = call(server, "cadp.v1.EnvironmentService/CreateEnvironments",
+               {"scenario": "combat/3m", "seed": 1})["envIds"][0]
+    call(server, "cadp.v1.EnvironmentService/ResetEnvironments", {"envIds": [env]})
+    acted = call(server, "cadp.v1.PolicyService/Act", {
+        "runId": run_id, "mode": "EXECUTION_MODE_DECENTRALIZED", "envIds": [env]})
+    assert len(acted["actions"]) == 3
+    for mode in ("EXECUTION_MODE_DECENTRALIZED", "EXECUTION_MODE_CENTRALIZED"):
+        att = call(server, "cadp.v1.PolicyService/GetAttention", {
+            "runId": run_id, "mode": mode, "envIds": [env], "encoding": "TENSOR_ENCODING_VALUES"})
+        shape = [int(d) for d in att["attention"]["shape"]]
+        values = att["attention"]["floatValues"]["values"]
+        assert shape == [1, 4, 3, 3]
+        rows = [values[i:i + 3] for i in range(0, len(values), 3)]
+        for r, row in enumerate(rows):
+            assert abs(sum(row) - 1) < 1e-5
+            if mode == "EXECUTION_MODE_DECENTRALIZED":
+                assert row == [1 if j == r % 3 else 0 for j in range(3)]
