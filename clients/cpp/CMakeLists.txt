@@ -1,10 +1,32 @@
-# libcadp_client (cadp::Client) and the cadpctl command-line tool.
-add_library(cadp_client client.cc)
-target_link_libraries(cadp_client PUBLIC cadp_api cadp_util gRPC::grpc++ absl::time)
+# libcadp_client (cadp::Client, policy files), libcadp_decentralized_policy (the exported policy's
+# forward without the server) and the cadpctl command-line tool.
+add_library(cadp_client client.cc npz.cc policy_file.cc)
+target_link_libraries(cadp_client PUBLIC cadp_api cadp_util gRPC::grpc++ absl::time
+                      absl::synchronization)
 cadp_warnings(cadp_client)
 
+# The forward is core's Policy (core/agents), so the equations exist once.
+add_library(cadp_decentralized_policy decentralized_policy.cc)
+target_link_libraries(cadp_decentralized_policy PUBLIC cadp_client cadp_agents)
+cadp_warnings(cadp_decentralized_policy)
+
 add_executable(cadpctl cadpctl.cc)
-# cadpctl env-script runs the scripted baselines in-process, so the tool also links the simulator.
-target_link_libraries(cadpctl PRIVATE cadp_client cadp_envs absl::flags absl::flags_parse absl::flags_usage
-                      absl::str_format)
+# cadpctl env-script runs the scripted baselines in-process, so the tool also links the simulator;
+# policy-q runs an exported policy file.
+target_link_libraries(cadpctl PRIVATE cadp_client cadp_decentralized_policy cadp_envs absl::flags
+                      absl::flags_parse absl::flags_usage absl::str_format)
 cadp_warnings(cadpctl)
+
+if(CADP_BUILD_BENCHMARKS)
+  add_executable(bench_rpc_latency ${PROJECT_SOURCE_DIR}/bench/bench_rpc_latency.cc)
+  target_link_libraries(bench_rpc_latency PRIVATE cadp_client absl::flags absl::flags_parse
+                        absl::str_format)
+  cadp_warnings(bench_rpc_latency)
+endif()
+
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME cpp_client_test
+            SOURCES npz_test.cc
+            LIBS cadp_decentralized_policy
+            LABELS client)
+endif()

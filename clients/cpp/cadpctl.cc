@@ -10,18 +10,39 @@
 //                                                a scripted baseline (random, focus-fire, stop),
 //                                                run in-process: the scripts read true unit
 //                                                positions, which the API does not expose
+//   cadpctl train --scenario S [--preset P] [--t_max T] [--set a.b=v ...] [--watch]
+//                                                create and start a run; prints its id
+//   cadpctl watch RUN_ID                         a progress line per event until the run ends
+//   cadpctl runs [--json]                        the server's runs, oldest first
+//   cadpctl eval RUN_ID [--mode c|d|both] [--episodes K] [--json]
+//   cadpctl attention RUN_ID [--scenario S]      confidence matrices [H,N,N] of both modes
+//   cadpctl act RUN_ID [--scenario S] [--mode c|d] [--steps K] [--json]
+//                                                greedy play on a server environment
+//   cadpctl export RUN_ID --out FILE             the decentralized policy as an .npz file
+//   cadpctl policy-q FILE                        the file's forward (no server) on the steps of
+//                                                `act --json` read from stdin
+#include <unistd.h>
+
+#include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <iterator>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
 #include "clients/cpp/client.h"
+#include "clients/cpp/decentralized_policy.h"
+#include "clients/cpp/policy_file.h"
 #include "core/envs/combat/scripted.h"
+#include "core/util/json.h"
 #include "core/util/rng.h"
 #include "google/protobuf/util/json_util.h"
 
@@ -30,7 +51,19 @@ ABSL_FLAG(double, timeout_s, 30.0, "Deadline of each call in seconds");
 ABSL_FLAG(bool, json, false, "Print JSON");
 ABSL_FLAG(std::string, prefix, "", "scenarios: only names starting with this");
 ABSL_FLAG(int, episodes, 10, "env-random: episodes to play");
-ABSL_FLAG(uint64_t, seed, 0, "env-random: environment and action seed");
+ABSL_FLAG(uint64_t, seed, 0, "env-random, attention, act: environment seed");
+ABSL_FLAG(std::string, preset, "qmix_cadp", "train: preset (ListPresets)");
+ABSL_FLAG(std::string, scenario, "",
+          "train: the run's scenario (default the preset's); attention, act: the environment's "
+          "(default the run's)");
+ABSL_FLAG(int64_t, t_max, 0, "train: environment steps of training (0 = the preset's)");
+ABSL_FLAG(std::vector<std::string>, set, {},
+          "train: field-path overrides a.b=v; repeat the flag or separate with commas");
+ABSL_FLAG(bool, watch, false, "train: follow the run until it ends");
+ABSL_FLAG(bool, from_start, true, "watch: replay the run's past events first");
+ABSL_FLAG(std::string, mode, "", "eval: c, d or both (default both); act: c or d (default d)");
+ABSL_FLAG(int, steps, 20, "act: most steps to play (the episode may end sooner)");
+ABSL_FLAG(std::string, out, "", "export: the policy file to write");
 
 namespace cadp {
 namespace {
@@ -44,7 +77,19 @@ constexpr char kUsage[] =
     "                              random valid play: episodes, mean return, win rate\n"
     "  env-script NAME POLICY [--episodes=K] [--seed=S] [--json]\n"
     "                              scripted baseline (random, focus-fire, stop), in-process:\n"
-    "                              episodes, win_rate, mean_return, mean_length";
+    "                              episodes, win_rate, mean_return, mean_length\n"
+    "  train --scenario=S [--preset=P] [--t_max=T] [--set a.b=v ...] [--watch]\n"
+    "                              create and start a run; prints its id\n"
+    "  watch RUN_ID                a progress line per event until the run ends\n"
+    "  runs [--json]               the server's runs\n"
+    "  eval RUN_ID [--mode=c|d|both] [--episodes=K] [--json]\n"
+    "                              greedy test episodes per mode\n"
+    "  attention RUN_ID [--scenario=S] [--seed=S] [--json]\n"
+    "                              confidence matrices [H,N,N] after a reset, both modes\n"
+    "  act RUN_ID [--scenario=S] [--mode=c|d] [--steps=K] [--json]\n"
+    "                              greedy play on a server environment, step by step\n"
+    "  export RUN_ID --out=FILE    the decentralized policy as an .npz (docs/export.md)\n"
+    "  policy-q FILE               the file's forward, no server, on `act --json` from stdin";
 
 int Fail(const absl::Status& status) {
   std::cerr << "cadpctl: " << absl::StatusCodeToString(status.code()) << ": " << status.message()
@@ -170,12 +215,362 @@ int EnvScript(const std::string& name, const std::string& policy) {
   return 0;
 }
 
+std::vector<std::string>& SetOverrides() {
+  static std::vector<std::string> overrides;
+  return overrides;
+}
+
+std::string Lower(const std::string& s) {
+  std::string out = s;
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+// "RUN_STATE_COMPLETED" -> "completed".
+std::string ShortName(const std::string& enum_name, const std::string& prefix) {
+  return Lower(enum_name.compare(0, prefix.size(), prefix) == 0 ? enum_name.substr(prefix.size())
+                                                                : enum_name);
+}
+std::string StateName(v1::RunState s) { return ShortName(v1::RunState_Name(s), "RUN_STATE_"); }
+std::string PhaseName(v1::Phase p) { return ShortName(v1::Phase_Name(p), "PHASE_"); }
+std::string ModeName(v1::ExecutionMode m) {
+  return m == v1::EXECUTION_MODE_CENTRALIZED ? "c" : "d";
+}
+
+// A metric by name, "-" when the record lacks it.
+std::string Metric(const v1::MetricPoint& m, const std::string& key, const char* format) {
+  auto it = m.values().find(key);
+  if (it == m.values().end() || !std::isfinite(it->second)) return "-";
+  return absl::StrFormat(format, it->second);
+}
+
+// One line per event; progress lines are live (overwritten in place) on a terminal.
+int Watch(Client& client, const std::string& run_id) {
+  auto run = client.GetRun(run_id);
+  if (!run.ok()) return Fail(run.status());
+  const int64_t t_max = run->config().t_max();
+  const bool tty = isatty(STDOUT_FILENO);
+  bool open_line = false;
+  auto line = [&](const std::string& text, bool live) {
+    if (tty && open_line) std::cout << "\r\033[K";
+    std::cout << text << (tty && live ? "" : "\n") << std::flush;
+    open_line = tty && live;
+  };
+  int rc = 0;
+  v1::RunState final_state = v1::RUN_STATE_UNSPECIFIED;
+  absl::Status status =
+      client.WatchRun(run_id, absl::GetFlag(FLAGS_from_start), [&](const v1::RunEvent& e) {
+        if (e.has_progress()) {
+          const v1::MetricPoint& m = e.progress().metrics();
+          line(absl::StrFormat(
+                   "t_env=%d/%d (%.1f%%) episode=%d phase=%s epsilon=%.3f return=%s won=%s "
+                   "td_loss=%s self_conf=%s steps_per_s=%s",
+                   e.t_env(), t_max, t_max > 0 ? 100.0 * e.t_env() / t_max : 0.0, m.episode(),
+                   PhaseName(m.phase()), e.progress().epsilon(),
+                   Metric(m, "train_return_mean", "%.3f"),
+                   Metric(m, "train_battle_won_mean", "%.3f"), Metric(m, "td_loss", "%.4g"),
+                   Metric(m, "self_confidence", "%.3f"), Metric(m, "env_steps_per_s", "%.0f")),
+               true);
+        } else if (e.has_evaluation()) {
+          const v1::EvaluationResult& r = e.evaluation();
+          line(absl::StrFormat("eval t_env=%d mode=%s episodes=%d battle_won_mean=%.3f "
+                               "return_mean=%.3f",
+                               e.t_env(), ModeName(r.mode()), r.episodes(), r.battle_won_mean(),
+                               r.return_mean()),
+               false);
+        } else if (e.has_phase_change()) {
+          line(
+              absl::StrFormat("phase t_env=%d %s%s", e.t_env(), PhaseName(e.phase_change().phase()),
+                              e.phase_change().manual() ? " (manual)" : ""),
+              false);
+        } else if (e.has_checkpoint()) {
+          line(absl::StrFormat("checkpoint t_env=%d %s", e.checkpoint().t_env(),
+                               e.checkpoint().path()),
+               false);
+        } else if (e.has_finished()) {
+          final_state = e.finished().state();
+          line(absl::StrFormat("finished t_env=%d state=%s", e.t_env(), StateName(final_state)),
+               false);
+          return false;
+        } else if (e.has_failed()) {
+          final_state = v1::RUN_STATE_FAILED;
+          line(absl::StrFormat("failed t_env=%d error=%s", e.t_env(), e.failed().error()), false);
+          rc = 1;
+          return false;
+        }
+        return true;
+      });
+  if (open_line) std::cout << "\n";
+  if (!status.ok()) return Fail(status);
+  if (final_state == v1::RUN_STATE_UNSPECIFIED) {
+    // The stream ended without a final event (a run that ended before this server started).
+    auto now = client.GetRun(run_id);
+    if (!now.ok()) return Fail(now.status());
+    std::cout << absl::StrFormat("finished t_env=%d state=%s\n", now->t_env(),
+                                 StateName(now->state()));
+    final_state = now->state();
+  }
+  return final_state == v1::RUN_STATE_FAILED ? 1 : rc;
+}
+
+int Train(Client& client) {
+  v1::RunConfig config;
+  if (!absl::GetFlag(FLAGS_scenario).empty()) config.set_scenario(absl::GetFlag(FLAGS_scenario));
+  if (absl::GetFlag(FLAGS_t_max) > 0) config.set_t_max(absl::GetFlag(FLAGS_t_max));
+  std::map<std::string, std::string> overrides;
+  std::vector<std::string> sets = SetOverrides();
+  for (const std::string& s : absl::GetFlag(FLAGS_set)) sets.push_back(s);
+  for (const std::string& s : sets) {
+    for (absl::string_view item : absl::StrSplit(s, ',', absl::SkipEmpty())) {
+      const size_t eq = item.find('=');
+      if (eq == absl::string_view::npos || eq == 0) {
+        return Fail(absl::InvalidArgumentError(
+            absl::StrCat("--set ", std::string(item), ": expected PATH=VALUE")));
+      }
+      overrides[std::string(item.substr(0, eq))] = std::string(item.substr(eq + 1));
+    }
+  }
+  auto run = client.CreateRun(absl::GetFlag(FLAGS_preset), config, overrides, /*start=*/true);
+  if (!run.ok()) return Fail(run.status());
+  std::cout << run->run_id() << "\n" << std::flush;
+  if (absl::GetFlag(FLAGS_watch)) return Watch(client, run->run_id());
+  return 0;
+}
+
+int Runs(Client& client) {
+  auto runs = client.ListRuns();
+  if (!runs.ok()) return Fail(runs.status());
+  if (absl::GetFlag(FLAGS_json)) {
+    v1::ListRunsResponse all;
+    for (const v1::Run& r : *runs) *all.add_runs() = r;
+    std::cout << ToJson(all);
+    return 0;
+  }
+  std::cout << absl::StrFormat("%-24s %-10s %-12s %-20s %-21s %-9s %s\n", "RUN_ID", "STATE",
+                               "PRESET", "SCENARIO", "T_ENV/T_MAX", "PHASE", "CREATED");
+  for (const v1::Run& r : *runs) {
+    std::cout << absl::StrFormat("%-24s %-10s %-12s %-20s %-21s %-9s %s\n", r.run_id(),
+                                 StateName(r.state()), r.preset(), r.config().scenario(),
+                                 absl::StrCat(r.t_env(), "/", r.config().t_max()),
+                                 PhaseName(r.phase()), r.created_at());
+  }
+  return 0;
+}
+
+int Eval(Client& client, const std::string& run_id) {
+  const std::string mode = absl::GetFlag(FLAGS_mode);
+  std::vector<v1::ExecutionMode> modes;
+  if (mode == "c") {
+    modes = {v1::EXECUTION_MODE_CENTRALIZED};
+  } else if (mode == "d") {
+    modes = {v1::EXECUTION_MODE_DECENTRALIZED};
+  } else if (mode != "both" && !mode.empty()) {
+    return Fail(absl::InvalidArgumentError("--mode: c, d or both"));
+  }
+  // --episodes defaults to 10 for env-random; eval uses it too (0 = the run's test_episodes).
+  auto results = client.Evaluate(run_id, modes, absl::GetFlag(FLAGS_episodes));
+  if (!results.ok()) return Fail(results.status());
+  if (absl::GetFlag(FLAGS_json)) {
+    Json out = Json::Array();
+    for (const v1::EvaluationResult& r : *results) {
+      out.Append(Json::Object({{"mode", Json(ModeName(r.mode()))},
+                               {"episodes", Json(r.episodes())},
+                               {"battle_won_mean", Json(r.battle_won_mean())},
+                               {"return_mean", Json(r.return_mean())},
+                               {"episode_length_mean", Json(r.episode_length_mean())}}));
+    }
+    std::cout << Json::Object({{"run_id", Json(run_id)}, {"results", out}}).Dump() << "\n";
+    return 0;
+  }
+  for (const v1::EvaluationResult& r : *results) {
+    std::cout << absl::StrFormat(
+        "mode=%s episodes=%d battle_won_mean=%.4f return_mean=%.4f episode_length_mean=%.2f\n",
+        ModeName(r.mode()), r.episodes(), r.battle_won_mean(), r.return_mean(),
+        r.episode_length_mean());
+  }
+  return 0;
+}
+
+// The environment scenario for attention/act: --scenario, else the run's.
+absl::StatusOr<std::string> RunScenario(Client& client, const std::string& run_id) {
+  if (!absl::GetFlag(FLAGS_scenario).empty()) return absl::GetFlag(FLAGS_scenario);
+  auto run = client.GetRun(run_id);
+  if (!run.ok()) return run.status();
+  return run->config().scenario();
+}
+
+int AttentionCommand(Client& client, const std::string& run_id) {
+  auto scenario = RunScenario(client, run_id);
+  if (!scenario.ok()) return Fail(scenario.status());
+  auto created = client.CreateEnvironments(*scenario, 1, absl::GetFlag(FLAGS_seed));
+  if (!created.ok()) return Fail(created.status());
+  absl::Status status = client.ResetEnvironments(created->env_ids).status();
+  Json json = Json::Object({{"run_id", Json(run_id)}, {"scenario", Json(*scenario)}});
+  for (v1::ExecutionMode mode :
+       {v1::EXECUTION_MODE_CENTRALIZED, v1::EXECUTION_MODE_DECENTRALIZED}) {
+    if (!status.ok()) break;
+    auto att = client.GetAttention(run_id, created->env_ids, mode);
+    if (!att.ok()) {
+      status = att.status();
+      break;
+    }
+    Json heads = Json::Array();
+    for (int h = 0; h < att->heads; ++h) {
+      if (!absl::GetFlag(FLAGS_json)) {
+        std::cout << absl::StrFormat("mode=%s head=%d\n", ModeName(mode), h);
+      }
+      Json rows = Json::Array();
+      for (int i = 0; i < att->n_agents; ++i) {
+        Json row = Json::Array();
+        std::string text;
+        for (int j = 0; j < att->n_agents; ++j) {
+          row.Append(Json(static_cast<double>(att->at(0, h, i, j))));
+          absl::StrAppend(&text, j ? " " : "", absl::StrFormat("%.4f", att->at(0, h, i, j)));
+        }
+        rows.Append(row);
+        if (!absl::GetFlag(FLAGS_json)) std::cout << "  " << text << "\n";
+      }
+      heads.Append(rows);
+    }
+    json.Set(ModeName(mode), heads);
+  }
+  client.CloseEnvironments(created->env_ids).IgnoreError();
+  if (!status.ok()) return Fail(status);
+  if (absl::GetFlag(FLAGS_json)) std::cout << json.Dump() << "\n";
+  return 0;
+}
+
+Json FloatArray(absl::Span<const float> v) {
+  Json out = Json::Array();
+  for (float x : v) out.Append(Json(static_cast<double>(x)));
+  return out;
+}
+template <typename T>
+Json IntArray(const std::vector<T>& v) {
+  Json out = Json::Array();
+  for (T x : v) out.Append(Json(static_cast<int64_t>(x)));
+  return out;
+}
+
+int Act(Client& client, const std::string& run_id) {
+  auto scenario = RunScenario(client, run_id);
+  if (!scenario.ok()) return Fail(scenario.status());
+  const std::string mode = absl::GetFlag(FLAGS_mode);
+  if (mode != "c" && mode != "d" && !mode.empty()) {
+    return Fail(absl::InvalidArgumentError("--mode: c or d"));
+  }
+  ActOptions options;
+  options.mode = mode == "c" ? v1::EXECUTION_MODE_CENTRALIZED : v1::EXECUTION_MODE_DECENTRALIZED;
+  options.step_environments = true;
+  options.return_q_values = true;
+  auto created = client.CreateEnvironments(*scenario, 1, absl::GetFlag(FLAGS_seed));
+  if (!created.ok()) return Fail(created.status());
+  auto batch = client.ResetEnvironments(created->env_ids);
+  const bool json = absl::GetFlag(FLAGS_json);
+  Json steps = Json::Array();
+  double episode_return = 0;
+  absl::Status status = batch.status();
+  for (int t = 0; status.ok() && t < absl::GetFlag(FLAGS_steps); ++t) {
+    auto act = client.Act(run_id, created->env_ids, options);
+    if (!act.ok()) {
+      status = act.status();
+      break;
+    }
+    const float reward = act->batch.rewards[0];
+    episode_return += reward;
+    if (json) {
+      steps.Append(Json::Object({{"observations", FloatArray(batch->observations)},
+                                 {"avail_actions", IntArray(batch->avail_actions)},
+                                 {"actions", IntArray(act->actions)},
+                                 {"q_values", FloatArray(act->q_values)},
+                                 {"reward", Json(static_cast<double>(reward))}}));
+    } else {
+      std::cout << absl::StrFormat("step=%d actions=[%s] reward=%.4f\n", t,
+                                   absl::StrJoin(act->actions, ","), reward);
+    }
+    const bool done = act->batch.done(0);
+    const bool won = act->batch.infos[0].battle_won();
+    batch = std::move(act->batch);
+    if (done) {
+      if (!json) {
+        std::cout << absl::StrFormat("episode_end steps=%d return=%.4f battle_won=%d\n", t + 1,
+                                     episode_return, won ? 1 : 0);
+      }
+      break;
+    }
+  }
+  client.CloseEnvironments(created->env_ids).IgnoreError();
+  if (!status.ok()) return Fail(status);
+  if (json) {
+    std::cout << Json::Object({{"run_id", Json(run_id)},
+                               {"scenario", Json(*scenario)},
+                               {"mode", Json(mode.empty() ? "d" : mode)},
+                               {"n_agents", Json(batch->n_agents)},
+                               {"n_actions", Json(batch->n_actions)},
+                               {"obs_size", Json(batch->obs_size)},
+                               {"steps", steps}})
+                     .Dump()
+              << "\n";
+  }
+  return 0;
+}
+
+int Export(Client& client, const std::string& run_id) {
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (out.empty()) return Fail(absl::InvalidArgumentError("export: --out FILE is required"));
+  auto policy = client.ExportPolicy(run_id);
+  if (!policy.ok()) return Fail(policy.status());
+  absl::Status status = WritePolicyFile(out, *policy);
+  if (!status.ok()) return Fail(status);
+  std::cout << absl::StrFormat("wrote %s: %d tensors, agent_kind=%s, t_env=%d\n", out,
+                               policy->tensors.size(), policy->layout.agent_kind(), policy->t_env);
+  return 0;
+}
+
+// Reads `act --json` from stdin and runs the file's forward on its observations, with the last
+// actions the file's own greedy choices (equal to the server's when the Q-values agree).
+int PolicyQ(const std::string& path) {
+  auto policy = DecentralizedPolicy::Load(path);
+  if (!policy.ok()) return Fail(policy.status());
+  const std::string text(std::istreambuf_iterator<char>(std::cin), {});
+  auto input = Json::Parse(text);
+  if (!input.ok()) return Fail(input.status());
+  policy->Reset(1);
+  Json q_out = Json::Array(), actions_out = Json::Array();
+  for (const Json& step : (*input)["steps"].items()) {
+    std::vector<float> obs;
+    for (const Json& x : step["observations"].items())
+      obs.push_back(static_cast<float>(x.number()));
+    std::vector<uint8_t> avail;
+    for (const Json& x : step["avail_actions"].items()) avail.push_back(x.number() != 0);
+    std::vector<float> q;
+    auto actions = policy->Act(obs, avail, &q);
+    if (!actions.ok()) return Fail(actions.status());
+    q_out.Append(FloatArray(q));
+    actions_out.Append(IntArray(*actions));
+  }
+  std::cout << Json::Object({{"q_values", q_out}, {"actions", actions_out}}).Dump() << "\n";
+  return 0;
+}
+
 }  // namespace
 }  // namespace cadp
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(cadp::kUsage);
-  std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  // `--set a.b=v` may repeat (an absl flag keeps only its last value): collect them first.
+  std::vector<char*> kept;
+  for (int i = 0; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if ((arg == "--set" || arg == "-set") && i + 1 < argc) {
+      cadp::SetOverrides().push_back(argv[++i]);
+    } else if (arg.rfind("--set=", 0) == 0 || arg.rfind("-set=", 0) == 0) {
+      cadp::SetOverrides().push_back(arg.substr(arg.find('=') + 1));
+    } else {
+      kept.push_back(argv[i]);
+    }
+  }
+  std::vector<char*> args = absl::ParseCommandLine(static_cast<int>(kept.size()), kept.data());
   if (args.size() < 2) {
     std::cerr << cadp::kUsage << "\n";
     return 2;
@@ -187,6 +582,14 @@ int main(int argc, char** argv) {
   if (command == "env-spec" && args.size() == 3) return cadp::EnvSpec(client, args[2]);
   if (command == "env-random" && args.size() == 3) return cadp::EnvRandom(client, args[2]);
   if (command == "env-script" && args.size() == 4) return cadp::EnvScript(args[2], args[3]);
+  if (command == "train" && args.size() == 2) return cadp::Train(client);
+  if (command == "watch" && args.size() == 3) return cadp::Watch(client, args[2]);
+  if (command == "runs" && args.size() == 2) return cadp::Runs(client);
+  if (command == "eval" && args.size() == 3) return cadp::Eval(client, args[2]);
+  if (command == "attention" && args.size() == 3) return cadp::AttentionCommand(client, args[2]);
+  if (command == "act" && args.size() == 3) return cadp::Act(client, args[2]);
+  if (command == "export" && args.size() == 3) return cadp::Export(client, args[2]);
+  if (command == "policy-q" && args.size() == 3) return cadp::PolicyQ(args[2]);
   std::cerr << cadp::kUsage << "\n";
   return 2;
 }

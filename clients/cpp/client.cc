@@ -26,9 +26,13 @@ Client::Client(const std::string& address, absl::Duration timeout) : timeout_(ti
   health_ = grpc::health::v1::Health::NewStub(channel_);
 }
 
-std::unique_ptr<grpc::ClientContext> Client::NewContext() const {
+std::unique_ptr<grpc::ClientContext> Client::NewContext() const { return NewContext(timeout_); }
+
+std::unique_ptr<grpc::ClientContext> Client::NewContext(absl::Duration timeout) const {
   auto ctx = std::make_unique<grpc::ClientContext>();
-  ctx->set_deadline(absl::ToChronoTime(absl::Now() + timeout_));
+  if (timeout != absl::InfiniteDuration()) {
+    ctx->set_deadline(absl::ToChronoTime(absl::Now() + timeout));
+  }
   return ctx;
 }
 
@@ -116,6 +120,332 @@ absl::Status Client::CloseEnvironments(const std::vector<std::string>& env_ids) 
   request.mutable_env_ids()->Assign(env_ids.begin(), env_ids.end());
   v1::CloseEnvironmentsResponse response;
   return FromGrpc(environment_->CloseEnvironments(NewContext().get(), request, &response));
+}
+
+// ---- TrainingService ----
+
+absl::StatusOr<std::vector<v1::Preset>> Client::ListPresets() {
+  v1::ListPresetsResponse response;
+  RETURN_IF_ERROR(
+      FromGrpc(training_->ListPresets(NewContext().get(), v1::ListPresetsRequest(), &response)));
+  return std::vector<v1::Preset>(response.presets().begin(), response.presets().end());
+}
+
+absl::StatusOr<v1::Run> Client::CreateRun(const std::string& preset, const v1::RunConfig& config,
+                                          const std::map<std::string, std::string>& overrides,
+                                          bool start) {
+  v1::CreateRunRequest request;
+  request.set_preset(preset);
+  *request.mutable_config() = config;
+  request.mutable_overrides()->insert(overrides.begin(), overrides.end());
+  request.set_start(start);
+  v1::CreateRunResponse response;
+  RETURN_IF_ERROR(FromGrpc(training_->CreateRun(NewContext().get(), request, &response)));
+  return response.run();
+}
+
+// The run-returning calls that take only a run id.
+#define CADP_RUN_CALL(Method)                                                             \
+  absl::StatusOr<v1::Run> Client::Method(const std::string& run_id) {                     \
+    v1::Method##Request request;                                                          \
+    request.set_run_id(run_id);                                                           \
+    v1::Method##Response response;                                                        \
+    RETURN_IF_ERROR(FromGrpc(training_->Method(NewContext().get(), request, &response))); \
+    return response.run();                                                                \
+  }
+CADP_RUN_CALL(GetRun)
+CADP_RUN_CALL(StartRun)
+CADP_RUN_CALL(PauseRun)
+CADP_RUN_CALL(ResumeRun)
+CADP_RUN_CALL(StopRun)
+#undef CADP_RUN_CALL
+
+absl::StatusOr<std::vector<v1::Run>> Client::ListRuns() {
+  v1::ListRunsResponse response;
+  RETURN_IF_ERROR(
+      FromGrpc(training_->ListRuns(NewContext().get(), v1::ListRunsRequest(), &response)));
+  return std::vector<v1::Run>(response.runs().begin(), response.runs().end());
+}
+
+absl::StatusOr<v1::Run> Client::SetPhase(const std::string& run_id, v1::Phase phase) {
+  v1::SetPhaseRequest request;
+  request.set_run_id(run_id);
+  request.set_phase(phase);
+  v1::SetPhaseResponse response;
+  RETURN_IF_ERROR(FromGrpc(training_->SetPhase(NewContext().get(), request, &response)));
+  return response.run();
+}
+
+RunEventStream::RunEventStream(std::unique_ptr<grpc::ClientContext> context,
+                               std::unique_ptr<grpc::ClientReader<v1::RunEvent>> reader)
+    : context_(std::move(context)), reader_(std::move(reader)) {}
+
+RunEventStream::~RunEventStream() { Finish().IgnoreError(); }
+
+bool RunEventStream::Next(v1::RunEvent* event) {
+  if (finished_ || ended_) return false;
+  ended_ = !reader_->Read(event);
+  return !ended_;
+}
+
+void RunEventStream::Cancel() {
+  absl::MutexLock lock(&mu_);
+  cancelled_ = true;
+  context_->TryCancel();
+}
+
+absl::Status RunEventStream::Finish() {
+  if (finished_) return status_;
+  // Finish waits for the server to close the stream: cancel one the caller stopped reading.
+  if (!ended_) Cancel();
+  const grpc::Status s = reader_->Finish();
+  finished_ = true;
+  absl::MutexLock lock(&mu_);
+  status_ =
+      cancelled_ && s.error_code() == grpc::StatusCode::CANCELLED ? absl::OkStatus() : FromGrpc(s);
+  return status_;
+}
+
+absl::StatusOr<std::unique_ptr<RunEventStream>> Client::WatchRun(const std::string& run_id,
+                                                                 bool from_start,
+                                                                 absl::Duration timeout) {
+  v1::WatchRunRequest request;
+  request.set_run_id(run_id);
+  request.set_from_start(from_start);
+  std::unique_ptr<grpc::ClientContext> context = NewContext(timeout);
+  std::unique_ptr<grpc::ClientReader<v1::RunEvent>> reader =
+      training_->WatchRun(context.get(), request);
+  return std::make_unique<RunEventStream>(std::move(context), std::move(reader));
+}
+
+absl::Status Client::WatchRun(const std::string& run_id, bool from_start,
+                              const std::function<bool(const v1::RunEvent&)>& on_event,
+                              absl::Duration timeout) {
+  ASSIGN_OR_RETURN(std::unique_ptr<RunEventStream> stream, WatchRun(run_id, from_start, timeout));
+  v1::RunEvent event;
+  while (stream->Next(&event)) {
+    if (!on_event(event)) {
+      stream->Cancel();
+      break;
+    }
+  }
+  return stream->Finish();
+}
+
+absl::StatusOr<std::vector<v1::EvaluationResult>> Client::Evaluate(
+    const std::string& run_id, const std::vector<v1::ExecutionMode>& modes, int episodes,
+    bool record, absl::Duration timeout) {
+  v1::EvaluateRequest request;
+  request.set_run_id(run_id);
+  for (v1::ExecutionMode m : modes) request.add_modes(m);
+  request.set_episodes(episodes);
+  request.set_record(record);
+  v1::EvaluateResponse response;
+  RETURN_IF_ERROR(FromGrpc(training_->Evaluate(NewContext(timeout).get(), request, &response)));
+  return std::vector<v1::EvaluationResult>(response.results().begin(), response.results().end());
+}
+
+absl::StatusOr<std::vector<v1::MetricPoint>> Client::GetMetrics(const std::string& run_id,
+                                                                int64_t since_t_env, int limit) {
+  v1::GetMetricsRequest request;
+  request.set_run_id(run_id);
+  request.set_since_t_env(since_t_env);
+  request.set_limit(limit);
+  v1::GetMetricsResponse response;
+  RETURN_IF_ERROR(FromGrpc(training_->GetMetrics(NewContext().get(), request, &response)));
+  return std::vector<v1::MetricPoint>(response.points().begin(), response.points().end());
+}
+
+absl::StatusOr<v1::CheckpointSaved> Client::SaveCheckpoint(const std::string& run_id) {
+  v1::SaveCheckpointRequest request;
+  request.set_run_id(run_id);
+  v1::SaveCheckpointResponse response;
+  RETURN_IF_ERROR(FromGrpc(training_->SaveCheckpoint(NewContext().get(), request, &response)));
+  return response.checkpoint();
+}
+
+absl::StatusOr<v1::Run> Client::RestoreRun(const std::string& run_id, int64_t t_env) {
+  v1::RestoreRunRequest request;
+  request.set_run_id(run_id);
+  request.set_t_env(t_env);
+  v1::RestoreRunResponse response;
+  RETURN_IF_ERROR(FromGrpc(training_->RestoreRun(NewContext().get(), request, &response)));
+  return response.run();
+}
+
+absl::Status Client::DeleteRun(const std::string& run_id) {
+  v1::DeleteRunRequest request;
+  request.set_run_id(run_id);
+  v1::DeleteRunResponse response;
+  return FromGrpc(training_->DeleteRun(NewContext().get(), request, &response));
+}
+
+// ---- PolicyService ----
+
+namespace {
+
+void SetActOptions(const ActOptions& options, v1::ActRequest* request) {
+  request->set_mode(options.mode);
+  request->set_epsilon(options.epsilon);
+  request->set_step_environments(options.step_environments);
+  request->set_return_q_values(options.return_q_values);
+  request->set_return_attention(options.return_attention);
+}
+
+absl::StatusOr<Attention> DecodeAttention(const v1::Tensor& tensor) {
+  if (tensor.shape_size() != 4) {
+    return absl::InternalError("server sent attention that is not [B, H, N, N]");
+  }
+  Attention out;
+  out.envs = static_cast<int>(tensor.shape(0));
+  out.heads = static_cast<int>(tensor.shape(1));
+  out.n_agents = static_cast<int>(tensor.shape(2));
+  ASSIGN_OR_RETURN(
+      out.values,
+      DecodeFloatTensor(tensor, {out.envs, out.heads, out.n_agents, out.n_agents}, "attention"));
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<ActResult> DecodeAct(const v1::ActResponse& response, bool stepped) {
+  ActResult out;
+  out.actions.assign(response.actions().begin(), response.actions().end());
+  if (response.has_q_values()) {
+    const v1::Tensor& q = response.q_values();
+    if (q.shape_size() != 3) return absl::InternalError("server sent q_values that are not 3-D");
+    out.envs = static_cast<int>(q.shape(0));
+    out.n_agents = static_cast<int>(q.shape(1));
+    out.n_actions = static_cast<int>(q.shape(2));
+    ASSIGN_OR_RETURN(out.q_values, DecodeFloatTensor(q, {-1, -1, -1}, "q_values"));
+  }
+  if (response.has_attention()) {
+    ASSIGN_OR_RETURN(Attention att, DecodeAttention(response.attention()));
+    out.envs = att.envs;
+    out.n_agents = att.n_agents;
+    out.heads = att.heads;
+    out.attention = std::move(att.values);
+  }
+  if (stepped) {
+    ASSIGN_OR_RETURN(out.batch, DecodeBatch(response.batch()));
+    out.stepped = true;
+    out.envs = static_cast<int>(out.batch.env_ids.size());
+    out.n_agents = out.batch.n_agents;
+    out.n_actions = out.batch.n_actions;
+  }
+  return out;
+}
+
+absl::StatusOr<ActResult> Client::Act(const std::string& run_id,
+                                      const std::vector<std::string>& env_ids,
+                                      const ActOptions& options) {
+  v1::ActRequest request;
+  request.set_run_id(run_id);
+  request.mutable_env_ids()->Assign(env_ids.begin(), env_ids.end());
+  SetActOptions(options, &request);
+  v1::ActResponse response;
+  RETURN_IF_ERROR(FromGrpc(policy_->Act(NewContext().get(), request, &response)));
+  ASSIGN_OR_RETURN(ActResult out, DecodeAct(response, options.step_environments));
+  out.envs = static_cast<int>(env_ids.size());
+  if (out.n_agents == 0 && !env_ids.empty()) {
+    out.n_agents = static_cast<int>(out.actions.size() / env_ids.size());
+  }
+  return out;
+}
+
+absl::StatusOr<ActResult> Client::ActSession(const std::string& run_id,
+                                             const std::string& session_id,
+                                             absl::Span<const float> observations, int envs,
+                                             int n_agents, absl::Span<const uint8_t> avail_actions,
+                                             bool reset, const ActOptions& options) {
+  if (envs <= 0 || n_agents <= 0 || observations.size() % (static_cast<size_t>(envs) * n_agents)) {
+    return absl::InvalidArgumentError(absl::StrCat("ActSession: ", observations.size(),
+                                                   " observation values do not split into ", envs,
+                                                   " environments of ", n_agents, " agents"));
+  }
+  const int64_t rows = static_cast<int64_t>(envs) * n_agents;
+  v1::ActRequest request;
+  request.set_run_id(run_id);
+  request.set_session_id(session_id);
+  EncodeTensor(observations, {envs, n_agents, static_cast<int64_t>(observations.size()) / rows},
+               v1::TENSOR_ENCODING_BYTES, request.mutable_observations());
+  if (!avail_actions.empty()) {
+    if (avail_actions.size() % rows != 0) {
+      return absl::InvalidArgumentError("ActSession: avail_actions is not [envs, n_agents, A]");
+    }
+    EncodeTensor(avail_actions, {envs, n_agents, static_cast<int64_t>(avail_actions.size()) / rows},
+                 v1::TENSOR_ENCODING_BYTES, request.mutable_avail_actions());
+  }
+  request.set_reset(reset);
+  SetActOptions(options, &request);
+  request.set_step_environments(false);
+  v1::ActResponse response;
+  RETURN_IF_ERROR(FromGrpc(policy_->Act(NewContext().get(), request, &response)));
+  ASSIGN_OR_RETURN(ActResult out, DecodeAct(response, false));
+  out.envs = envs;
+  out.n_agents = n_agents;
+  return out;
+}
+
+absl::StatusOr<Attention> Client::GetAttention(const std::string& run_id,
+                                               const std::vector<std::string>& env_ids,
+                                               v1::ExecutionMode mode) {
+  v1::GetAttentionRequest request;
+  request.set_run_id(run_id);
+  request.set_mode(mode);
+  request.mutable_env_ids()->Assign(env_ids.begin(), env_ids.end());
+  v1::GetAttentionResponse response;
+  RETURN_IF_ERROR(FromGrpc(policy_->GetAttention(NewContext().get(), request, &response)));
+  return DecodeAttention(response.attention());
+}
+
+absl::StatusOr<Attention> Client::GetSessionAttention(const std::string& run_id,
+                                                      const std::string& session_id,
+                                                      absl::Span<const float> observations,
+                                                      int envs, int n_agents,
+                                                      v1::ExecutionMode mode) {
+  if (envs <= 0 || n_agents <= 0 || observations.size() % (static_cast<size_t>(envs) * n_agents)) {
+    return absl::InvalidArgumentError("GetSessionAttention: observations are not [envs, N, O]");
+  }
+  v1::GetAttentionRequest request;
+  request.set_run_id(run_id);
+  request.set_mode(mode);
+  request.set_session_id(session_id);
+  EncodeTensor(
+      observations,
+      {envs, n_agents,
+       static_cast<int64_t>(observations.size()) / (static_cast<int64_t>(envs) * n_agents)},
+      v1::TENSOR_ENCODING_BYTES, request.mutable_observations());
+  v1::GetAttentionResponse response;
+  RETURN_IF_ERROR(FromGrpc(policy_->GetAttention(NewContext().get(), request, &response)));
+  return DecodeAttention(response.attention());
+}
+
+absl::Status Client::CloseSession(const std::string& run_id, const std::string& session_id) {
+  v1::CloseSessionRequest request;
+  request.set_run_id(run_id);
+  request.set_session_id(session_id);
+  v1::CloseSessionResponse response;
+  return FromGrpc(policy_->CloseSession(NewContext().get(), request, &response));
+}
+
+absl::StatusOr<ExportedPolicy> Client::ExportPolicy(const std::string& run_id) {
+  v1::ExportPolicyRequest request;
+  request.set_run_id(run_id);
+  v1::ExportPolicyResponse response;
+  RETURN_IF_ERROR(FromGrpc(policy_->ExportPolicy(NewContext().get(), request, &response)));
+  ExportedPolicy out;
+  for (const v1::NamedTensor& t : response.tensors()) {
+    ExportedPolicy::Tensor tensor;
+    tensor.name = t.name();
+    tensor.shape.assign(t.tensor().shape().begin(), t.tensor().shape().end());
+    std::vector<int64_t> any(tensor.shape.size(), -1);
+    ASSIGN_OR_RETURN(tensor.data, DecodeFloatTensor(t.tensor(), any, t.name()));
+    out.tensors.push_back(std::move(tensor));
+  }
+  out.layout = response.input_layout();
+  out.t_env = response.t_env();
+  return out;
 }
 
 absl::StatusOr<EnvBatch> DecodeBatch(const v1::EnvironmentBatch& batch) {
