@@ -7,7 +7,8 @@
 // nn.GRUCell modules, PyMARL's per-time-step loop, torch.optim.Adam, torch.set_num_threads(1),
 // Debian's /usr/bin/python3) and prints the ratio.
 //
-// Usage: bench_learner_step [repeats (default 10)] [--no-torch]
+// Usage: bench_learner_step [repeats (default 10)] [--no-torch] [agents=N actions=A obs=O
+//        state=S max_t=T batch=B] (other sizes than 5m_vs_6m skip the PyTorch side)
 // Each side reports the median of its steps after warm-up in wall-clock and in thread CPU time;
 // the summary compares CPU times (this thread's for C++, the Python process's for PyTorch; both
 // single-threaded), which stay comparable when other processes share the machine. The last line is
@@ -31,7 +32,9 @@
 namespace cadp {
 namespace {
 
-constexpr int kAgents = 5, kActions = 12, kObs = 55, kState = 98, kBatch = 32, kMaxT = 70;
+// Sizes (5m_vs_6m by default; key=value arguments change them, e.g. for combat/3m:
+// agents=3 actions=9 obs=30 state=48 max_t=60).
+int kAgents = 5, kActions = 12, kObs = 55, kState = 98, kBatch = 32, kMaxT = 70;
 
 double NowMs() {
   return std::chrono::duration<double, std::milli>(
@@ -76,8 +79,19 @@ int Main(int argc, char** argv) {
   int repeats = 10;
   bool torch = true;
   for (int k = 1; k < argc; ++k) {
+    const char* eq = std::strchr(argv[k], '=');
     if (std::strcmp(argv[k], "--no-torch") == 0) {
       torch = false;
+    } else if (eq != nullptr) {
+      const std::string key(argv[k], eq - argv[k]);
+      const int value = std::atoi(eq + 1);
+      if (key == "agents") kAgents = value;
+      if (key == "actions") kActions = value;
+      if (key == "obs") kObs = value;
+      if (key == "state") kState = value;
+      if (key == "max_t") kMaxT = value;
+      if (key == "batch") kBatch = value;
+      torch = false;  // the PyTorch side runs the 5m_vs_6m sizes only
     } else {
       repeats = std::max(1, std::atoi(argv[k]));
     }
@@ -87,7 +101,7 @@ int Main(int argc, char** argv) {
   spec.n_actions = kActions;
   spec.obs_size = kObs;
   spec.state_size = kState;
-  spec.unit_dim = 4;
+  spec.unit_dim = 1;
   spec.episode_limit = kMaxT;
   AgentConfig agent;  // CADP, head path, hidden 64, 4 heads x 32
   MixerConfig mixer;  // QMIX, embed 32
