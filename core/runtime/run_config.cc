@@ -47,6 +47,8 @@ const EnumNames<MixerKind> kMixerKinds{"MIXER_KIND_",
                                         {"VDN", MixerKind::kVdn},
                                         {"QMIX", MixerKind::kQmix},
                                         {"QPLEX", MixerKind::kQplex}}};
+const EnumNames<QplexWeights> kQplexWeights{
+    "QPLEX_WEIGHTS_", {{"QATTEN", QplexWeights::kQatten}, {"GENERAL", QplexWeights::kGeneral}}};
 const EnumNames<OptimizerKind> kOptimizers{
     "OPTIMIZER_", {{"ADAM", OptimizerKind::kAdam}, {"RMSPROP", OptimizerKind::kRmsProp}}};
 const EnumNames<PruningNormalization> kNormalizations{
@@ -148,6 +150,11 @@ const std::vector<Field>& Fields() {
       IntField("mixer.qplex_attention_embed", CADP_M(mixer.qplex_attention_embed)),
       IntField("mixer.qplex_adv_hypernet_layers", CADP_M(mixer.qplex_adv_hypernet_layers)),
       BoolField("mixer.qplex_weighted_head", CADP_M(mixer.qplex_weighted_head)),
+      EnumField("mixer.qplex_weights", kQplexWeights, CADP_M(mixer.qplex_weights)),
+      IntField("mixer.qplex_adv_hypernet_embed", CADP_M(mixer.qplex_adv_hypernet_embed)),
+      IntField("mixer.qplex_num_kernel", CADP_M(mixer.qplex_num_kernel)),
+      BoolField("mixer.qplex_state_bias", CADP_M(mixer.qplex_state_bias)),
+      DoubleField("mixer.qplex_attend_reg_coef", CADP_M(mixer.qplex_attend_reg_coef)),
       EnumField("learner.optimizer", kOptimizers, CADP_M(learner.optimizer)),
       DoubleField("learner.lr", CADP_M(learner.lr)),
       DoubleField("learner.gamma", CADP_M(learner.gamma)),

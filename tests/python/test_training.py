@@ -282,3 +282,21 @@ def test_sigterm_checkpoints_and_pauses_running_runs(tmp_path):
             assert info["latest_checkpoint_t_env"] == info["t_env"] >= 300
     finally:
         second.terminate()
+
+
+def test_every_run_config_field_reaches_the_engine(trained):
+    """Each field of cadp.v1.RunConfig (and of its parts) has an engine counterpart: the presets'
+    configs, written by the engine, set every one of them."""
+    from cadp_client import _proto as pb
+    _, client, _ = trained
+    config = next(p for p in client.presets() if p["name"] == "qplex_cadp")["config"]
+
+    def check(descriptor, values, path):
+        for field in descriptor.fields:
+            if field.name in ("scenario", "env_options"):
+                continue  # presets fix no scenario; options are a free map
+            assert field.name in values, "%s%s is not filled by the engine" % (path, field.name)
+            if field.message_type is not None:
+                check(field.message_type, values[field.name], path + field.name + ".")
+
+    check(pb.training_pb2.RunConfig.DESCRIPTOR, config, "")
