@@ -32,6 +32,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
 #include "clients/cpp/client.h"
+#include "core/util/status_macros.h"
 
 ABSL_FLAG(std::string, address, "",
           "A running cadp-server (host:port); empty starts build/bin/cadp-server on port 0");
@@ -179,10 +180,12 @@ absl::StatusOr<std::string> TrainTinyRun(Client& client) {
   }
 }
 
-// Act with step_environments on `count` environments; finished episodes are reset between calls
-// (the call after a reset is still timed: it is an ordinary first step).
+// Act with step_environments on `count` environments; finished episodes are reset between calls,
+// untimed (the call after a reset is still timed: it is an ordinary first step). With `bare`,
+// one bare call is timed between Act calls, so that both see the same machine load.
 absl::StatusOr<Stats> MeasureAct(Client& client, const std::string& run_id, int count,
-                                 int* episodes) {
+                                 int* episodes, Stats* bare = nullptr) {
+  std::vector<double> bare_us;
   auto created = client.CreateEnvironments(absl::GetFlag(FLAGS_scenario), count, /*seed=*/1);
   if (!created.ok()) return created.status();
   const std::vector<std::string> ids = created->env_ids;
@@ -201,6 +204,11 @@ absl::StatusOr<Stats> MeasureAct(Client& client, const std::string& run_id, int 
         return absl::OkStatus();
       },
       [&]() -> absl::Status {
+        if (bare != nullptr) {
+          const absl::Time t0 = absl::Now();
+          RETURN_IF_ERROR(client.ListScenarios("matrix/").status());
+          bare_us.push_back(absl::ToDoubleMicroseconds(absl::Now() - t0));
+        }
         if (to_reset.empty()) return absl::OkStatus();
         *episodes += static_cast<int>(to_reset.size());
         absl::Status s = client.ResetEnvironments(to_reset).status();
@@ -208,6 +216,10 @@ absl::StatusOr<Stats> MeasureAct(Client& client, const std::string& run_id, int 
         return s;
       });
   client.CloseEnvironments(ids).IgnoreError();
+  if (bare != nullptr) {
+    bare_us.erase(bare_us.begin(), bare_us.begin() + std::min<size_t>(kWarmup, bare_us.size()));
+    *bare = Summarize(std::move(bare_us));
+  }
   return stats;
 }
 
@@ -222,7 +234,8 @@ int main(int argc, char** argv) {
   if (address.empty()) {
     std::string binary = absl::GetFlag(FLAGS_server);
     if (binary.empty()) {
-      binary = (std::filesystem::absolute(argv[0]).parent_path() / "cadp-server").string();
+      binary = (std::filesystem::absolute(argv[0]).lexically_normal().parent_path() / "cadp-server")
+                   .string();
     }
     if (absl::Status s = child.Start(binary); !s.ok()) {
       std::cerr << "bench_rpc_latency: " << s << "\n";
@@ -243,14 +256,14 @@ int main(int argc, char** argv) {
     run_id = *trained;
   }
 
-  auto bare = cadp::Measure([&] { return client.ListScenarios("matrix/").status(); });
-  if (!bare.ok()) return fail(bare.status());
-  std::cout << absl::StrFormat(
-      "bare ListScenarios(prefix=matrix/): calls=%d p50_us=%.1f p99_us=%.1f\n", bare->calls,
-      bare->p50, bare->p99);
+  // The bare RPC and single-environment Act calls alternate, so both meet the same load.
   int episodes = 0;
-  auto act = cadp::MeasureAct(client, run_id, 1, &episodes);
+  cadp::Stats bare;
+  auto act = cadp::MeasureAct(client, run_id, 1, &episodes, &bare);
   if (!act.ok()) return fail(act.status());
+  std::cout << absl::StrFormat(
+      "bare ListScenarios(prefix=matrix/): calls=%d p50_us=%.1f p99_us=%.1f\n", bare.calls,
+      bare.p50, bare.p99);
   std::cout << absl::StrFormat(
       "act step 1 env (%s): calls=%d p50_us=%.1f p99_us=%.1f episodes_ended=%d\n",
       absl::GetFlag(FLAGS_scenario), act->calls, act->p50, act->p99, episodes);
@@ -264,6 +277,6 @@ int main(int argc, char** argv) {
       b, batched->calls, batched->p50, batched->p99, batched->p50 / b, episodes);
   child.Stop();
   std::cout << absl::StrFormat("act_step_p50_us=%.1f bare_p50_us=%.1f ratio=%.2f\n", act->p50,
-                               bare->p50, bare->p50 > 0 ? act->p50 / bare->p50 : 0.0);
+                               bare.p50, bare.p50 > 0 ? act->p50 / bare.p50 : 0.0);
   return 0;
 }
