@@ -19,6 +19,9 @@
 //   cadpctl act RUN_ID [--scenario S] [--mode c|d] [--steps K] [--json]
 //                                                greedy play on a server environment
 //   cadpctl export RUN_ID --out FILE             the decentralized policy as an .npz file
+//   cadpctl pause|resume|stop|delete|checkpoint RUN_ID
+//   cadpctl phase RUN_ID advising|pruning        set the CADP phase from now on
+//   cadpctl metrics RUN_ID [--json]              the run's metrics records
 //   cadpctl policy-q FILE                        the file's forward (no server) on the steps of
 //                                                `act --json` read from stdin
 #include <unistd.h>
@@ -89,6 +92,10 @@ constexpr char kUsage[] =
     "  act RUN_ID [--scenario=S] [--mode=c|d] [--steps=K] [--json]\n"
     "                              greedy play on a server environment, step by step\n"
     "  export RUN_ID --out=FILE    the decentralized policy as an .npz (docs/export.md)\n"
+    "  pause|resume|stop|delete|checkpoint RUN_ID\n"
+    "  phase RUN_ID advising|pruning\n"
+    "                              set the CADP phase from now on (the schedule no longer does)\n"
+    "  metrics RUN_ID [--json]     the run's metrics records (JSON lines with --json)\n"
     "  policy-q FILE               the file's forward, no server, on `act --json` from stdin";
 
 int Fail(const absl::Status& status) {
@@ -527,6 +534,71 @@ int Export(Client& client, const std::string& run_id) {
   return 0;
 }
 
+void PrintRun(const v1::Run& r) {
+  std::cout << absl::StrFormat("%s state=%s phase=%s%s t_env=%d\n", r.run_id(),
+                               StateName(r.state()), PhaseName(r.phase()),
+                               r.phase_manual() ? " (manual)" : "", r.t_env());
+}
+
+// pause, resume, stop, delete, checkpoint: one call each; prints the run's line.
+int RunControl(Client& client, const std::string& command, const std::string& run_id) {
+  absl::StatusOr<v1::Run> run;
+  if (command == "pause") {
+    run = client.PauseRun(run_id);
+  } else if (command == "resume") {
+    run = client.ResumeRun(run_id);
+  } else if (command == "stop") {
+    run = client.StopRun(run_id);
+  } else if (command == "delete") {
+    absl::Status status = client.DeleteRun(run_id);
+    if (!status.ok()) return Fail(status);
+    std::cout << run_id << " deleted\n";
+    return 0;
+  } else {
+    auto saved = client.SaveCheckpoint(run_id);
+    if (!saved.ok()) return Fail(saved.status());
+    std::cout << absl::StrFormat("%s checkpoint t_env=%d %s\n", run_id, saved->t_env(),
+                                 saved->path());
+    return 0;
+  }
+  if (!run.ok()) return Fail(run.status());
+  PrintRun(*run);
+  return 0;
+}
+
+int SetPhaseCommand(Client& client, const std::string& run_id, const std::string& phase) {
+  if (phase != "advising" && phase != "pruning") {
+    return Fail(absl::InvalidArgumentError("phase: advising or pruning"));
+  }
+  auto run = client.SetPhase(run_id, phase == "pruning" ? v1::PHASE_PRUNING : v1::PHASE_ADVISING);
+  if (!run.ok()) return Fail(run.status());
+  PrintRun(*run);
+  return 0;
+}
+
+int Metrics(Client& client, const std::string& run_id) {
+  auto points = client.GetMetrics(run_id);
+  if (!points.ok()) return Fail(points.status());
+  for (const v1::MetricPoint& m : *points) {
+    if (absl::GetFlag(FLAGS_json)) {
+      Json line = Json::Object({{"t_env", Json(m.t_env())},
+                                {"episode", Json(m.episode())},
+                                {"phase", Json(PhaseName(m.phase()))}});
+      std::map<std::string, double> sorted(m.values().begin(), m.values().end());
+      for (const auto& [key, value] : sorted) line.Set(key, Json(value));
+      std::cout << line.Dump() << "\n";
+    } else {
+      std::cout << absl::StrFormat(
+          "t_env=%d episode=%d phase=%s return=%s td_loss=%s "
+          "test_c_won=%s test_d_won=%s\n",
+          m.t_env(), m.episode(), PhaseName(m.phase()), Metric(m, "train_return_mean", "%.3f"),
+          Metric(m, "td_loss", "%.4g"), Metric(m, "test_c_battle_won_mean", "%.3f"),
+          Metric(m, "test_d_battle_won_mean", "%.3f"));
+    }
+  }
+  return 0;
+}
+
 // Reads `act --json` from stdin and runs the file's forward on its observations, with the last
 // actions the file's own greedy choices (equal to the server's when the Q-values agree).
 int PolicyQ(const std::string& path) {
@@ -590,6 +662,14 @@ int main(int argc, char** argv) {
   if (command == "act" && args.size() == 3) return cadp::Act(client, args[2]);
   if (command == "export" && args.size() == 3) return cadp::Export(client, args[2]);
   if (command == "policy-q" && args.size() == 3) return cadp::PolicyQ(args[2]);
+  if ((command == "pause" || command == "resume" || command == "stop" || command == "delete" ||
+       command == "checkpoint") &&
+      args.size() == 3) {
+    return cadp::RunControl(client, command, args[2]);
+  }
+  if (command == "phase" && args.size() == 4)
+    return cadp::SetPhaseCommand(client, args[2], args[3]);
+  if (command == "metrics" && args.size() == 3) return cadp::Metrics(client, args[2]);
   std::cerr << cadp::kUsage << "\n";
   return 2;
 }

@@ -204,3 +204,27 @@ def test_example_act_loop_acts_in_both_modes(trained):
     out = proc.stdout.splitlines()
     assert out[0].startswith("mode=c") and any(l.startswith("mode=d") for l in out)
     assert sum(l.startswith("step=") for l in out) >= 2
+
+
+def test_run_control_pause_phase_checkpoint_resume_stop_delete(server):
+    run_id = cadpctl(server.address, "train", "--scenario", SCENARIO, "--t_max=1000000",
+                     "--set", "learner.batch_size=4", "--set", "agent.hidden_dim=16").stdout.strip()
+    assert run_id.startswith("run-")
+    try:
+        out = cadpctl(server.address, "phase", run_id, "pruning")
+        assert out.returncode == 0, out.stderr
+        assert "phase=pruning (manual)" in out.stdout
+        out = cadpctl(server.address, "pause", run_id).stdout
+        assert out.startswith(run_id + " state=paused")
+        out = cadpctl(server.address, "checkpoint", run_id).stdout
+        assert out.startswith(run_id + " checkpoint t_env=") and out.strip().endswith(".ckpt")
+        assert " state=running" in cadpctl(server.address, "resume", run_id).stdout
+        assert " state=stopped" in cadpctl(server.address, "stop", run_id).stdout
+        metrics = cadpctl(server.address, "metrics", run_id, "--json")
+        assert metrics.returncode == 0, metrics.stderr
+        for line in metrics.stdout.splitlines():
+            assert "t_env" in json.loads(line)
+    finally:
+        assert cadpctl(server.address, "delete", run_id).stdout.strip() == run_id + " deleted"
+    proc = cadpctl(server.address, "pause", run_id)
+    assert proc.returncode == 1 and "NOT_FOUND" in proc.stderr
