@@ -26,19 +26,24 @@ def test_readme_has_runnable_blocks():
 
 @pytest.mark.parametrize("kind,code", BLOCKS, ids=["%s-%d" % (k, i) for i, (k, _) in
                                                   enumerate(BLOCKS)])
-def test_readme_block_runs(fresh_server, kind, code):
+def test_readme_block_runs(fresh_server, tmp_path, kind, code):
     server = fresh_server()
     code = code.replace("127.0.0.1:50051", server.address)
+    # Paths in the blocks are relative to the checkout; they run in a scratch directory.
+    code = code.replace("build/bin/", ROOT + "/build/bin/").replace("tools/node_modules",
+                                                                      ROOT + "/tools/node_modules")
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "clients", "python"))
     if kind == "python":
         cmd = [sys.executable, "-c", code]
     else:
         cmd = ["bash", "-e", "-o", "pipefail", "-c", code]
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, "%s\n--- stdout\n%s\n--- stderr\n%s" % (code, proc.stdout,
                                                                         proc.stderr)
-    if kind == "python":
+    if kind == "python" and "SERVING" in code:
         assert "SERVING" in proc.stdout and "[  10. -100.   10.    2.]" in proc.stdout
+    if kind == "python" and "create_run" in code:
+        assert "(1, 4, 3, 3)" in proc.stdout and "cadp" in proc.stdout
 
 
 def test_scripts_serve_starts_a_server_that_answers_health(tmp_path):
