@@ -225,33 +225,30 @@ absl::Status WriteNpz(const std::string& path, const std::vector<NpyArray>& arra
     }
     const uint32_t crc = Crc32(data), size = static_cast<uint32_t>(data.size());
     const uint32_t offset = static_cast<uint32_t>(zip.size());
-    // Local file header: version 2.0, no flags, stored, DOS time 1980-01-01 00:00.
+    // The fields the local header and the central directory share, from the flags to the extra
+    // field's length: no flags, stored, DOS time 1980-01-01 00:00, no extra field.
+    auto put_common = [&](std::string* out) {
+      Put16(out, 0);
+      Put16(out, 0);
+      Put16(out, 0);
+      Put16(out, 0x21);
+      Put32(out, crc);
+      Put32(out, size);
+      Put32(out, size);
+      Put16(out, static_cast<uint32_t>(member.size()));
+      Put16(out, 0);
+    };
+    // Local file header (version needed 2.0).
     Put32(&zip, 0x04034b50);
     Put16(&zip, 20);
-    Put16(&zip, 0);
-    Put16(&zip, 0);
-    Put16(&zip, 0);
-    Put16(&zip, 0x21);
-    Put32(&zip, crc);
-    Put32(&zip, size);
-    Put32(&zip, size);
-    Put16(&zip, static_cast<uint32_t>(member.size()));
-    Put16(&zip, 0);
+    put_common(&zip);
     zip += member;
     zip += data;
     // Its central directory entry.
     Put32(&central, 0x02014b50);
     Put16(&central, 20);
     Put16(&central, 20);
-    Put16(&central, 0);
-    Put16(&central, 0);
-    Put16(&central, 0);
-    Put16(&central, 0x21);
-    Put32(&central, crc);
-    Put32(&central, size);
-    Put32(&central, size);
-    Put16(&central, static_cast<uint32_t>(member.size()));
-    Put16(&central, 0);
+    put_common(&central);
     Put16(&central, 0);
     Put16(&central, 0);
     Put16(&central, 0);

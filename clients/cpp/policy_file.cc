@@ -4,23 +4,65 @@
 #include "clients/cpp/npz.h"
 #include "core/util/json.h"
 #include "core/util/status_macros.h"
+#include "google/protobuf/descriptor.h"
+#include "google/protobuf/message.h"
 
 namespace cadp {
 
-std::string LayoutJson(const v1::PolicyInputLayout& l, int64_t t_env) {
-  return Json::Object({{"n_agents", Json(l.n_agents())},
-                       {"n_actions", Json(l.n_actions())},
-                       {"obs_size", Json(l.obs_size())},
-                       {"input_last_action", Json(l.input_last_action())},
-                       {"input_agent_id", Json(l.input_agent_id())},
-                       {"input_size", Json(l.input_size())},
-                       {"agent_kind", Json(l.agent_kind())},
-                       {"advice_path", Json(l.advice_path())},
-                       {"hidden_dim", Json(l.hidden_dim())},
-                       {"attention_heads", Json(l.attention_heads())},
-                       {"attention_embed_dim", Json(l.attention_embed_dim())},
-                       {"t_env", Json(t_env)}})
-      .Dump();
+namespace {
+
+using google::protobuf::FieldDescriptor;
+
+// The layout's scalar fields (bool, string, int32, int64), in proto order.
+std::vector<const FieldDescriptor*> LayoutFields() {
+  std::vector<const FieldDescriptor*> fields;
+  const google::protobuf::Descriptor* d = v1::PolicyInputLayout::descriptor();
+  for (int k = 0; k < d->field_count(); ++k) {
+    const FieldDescriptor* f = d->field(k);
+    const auto t = f->cpp_type();
+    if (!f->is_repeated() &&
+        (t == FieldDescriptor::CPPTYPE_BOOL || t == FieldDescriptor::CPPTYPE_STRING ||
+         t == FieldDescriptor::CPPTYPE_INT32 || t == FieldDescriptor::CPPTYPE_INT64)) {
+      fields.push_back(f);
+    }
+  }
+  return fields;
+}
+
+Json::Type JsonType(const FieldDescriptor* f) {
+  switch (f->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_BOOL:
+      return Json::Type::kBool;
+    case FieldDescriptor::CPPTYPE_STRING:
+      return Json::Type::kString;
+    default:
+      return Json::Type::kNumber;
+  }
+}
+
+}  // namespace
+
+std::string LayoutJson(const v1::PolicyInputLayout& layout, int64_t t_env) {
+  const google::protobuf::Reflection* r = layout.GetReflection();
+  Json out = Json::Object();
+  for (const FieldDescriptor* f : LayoutFields()) {
+    switch (f->cpp_type()) {
+      case FieldDescriptor::CPPTYPE_BOOL:
+        out.Set(f->name(), Json(r->GetBool(layout, f)));
+        break;
+      case FieldDescriptor::CPPTYPE_STRING:
+        out.Set(f->name(), Json(r->GetString(layout, f)));
+        break;
+      case FieldDescriptor::CPPTYPE_INT32:
+        out.Set(f->name(), Json(r->GetInt32(layout, f)));
+        break;
+      default:
+        out.Set(f->name(), Json(r->GetInt64(layout, f)));
+        break;
+    }
+  }
+  out.Set("t_env", Json(t_env));
+  return out.Dump();
 }
 
 absl::Status WritePolicyFile(const std::string& path, const ExportedPolicy& policy) {
@@ -49,38 +91,25 @@ absl::StatusOr<ExportedPolicy> ReadPolicyFile(const std::string& path) {
         return absl::InvalidArgumentError(
             absl::StrCat(path, ": ", kPolicyLayoutMember, " is not a JSON object: ", text));
       }
-      auto field = [&](const char* name, Json::Type type) -> absl::StatusOr<const Json*> {
-        const Json& v = (*json)[name];
-        if (v.type() != type) {
+      // Every PolicyInputLayout field by its proto name, typed as JSON writes it.
+      const google::protobuf::Reflection* reflection = out.layout.GetReflection();
+      for (const google::protobuf::FieldDescriptor* f : LayoutFields()) {
+        const Json& v = (*json)[f->name()];
+        const Json::Type want = JsonType(f);
+        if (v.type() != want) {
           return absl::InvalidArgumentError(
-              absl::StrCat(path, ": ", kPolicyLayoutMember, " lacks field '", name, "'"));
+              absl::StrCat(path, ": ", kPolicyLayoutMember, " lacks field '", f->name(), "'"));
         }
-        return &v;
-      };
-      v1::PolicyInputLayout& l = out.layout;
-      const Json* v;
-      ASSIGN_OR_RETURN(v, field("n_agents", Json::Type::kNumber));
-      l.set_n_agents(static_cast<int>(v->number()));
-      ASSIGN_OR_RETURN(v, field("n_actions", Json::Type::kNumber));
-      l.set_n_actions(static_cast<int>(v->number()));
-      ASSIGN_OR_RETURN(v, field("obs_size", Json::Type::kNumber));
-      l.set_obs_size(static_cast<int>(v->number()));
-      ASSIGN_OR_RETURN(v, field("input_last_action", Json::Type::kBool));
-      l.set_input_last_action(v->boolean());
-      ASSIGN_OR_RETURN(v, field("input_agent_id", Json::Type::kBool));
-      l.set_input_agent_id(v->boolean());
-      ASSIGN_OR_RETURN(v, field("input_size", Json::Type::kNumber));
-      l.set_input_size(static_cast<int>(v->number()));
-      ASSIGN_OR_RETURN(v, field("agent_kind", Json::Type::kString));
-      l.set_agent_kind(v->string());
-      ASSIGN_OR_RETURN(v, field("advice_path", Json::Type::kString));
-      l.set_advice_path(v->string());
-      ASSIGN_OR_RETURN(v, field("hidden_dim", Json::Type::kNumber));
-      l.set_hidden_dim(static_cast<int>(v->number()));
-      ASSIGN_OR_RETURN(v, field("attention_heads", Json::Type::kNumber));
-      l.set_attention_heads(static_cast<int>(v->number()));
-      ASSIGN_OR_RETURN(v, field("attention_embed_dim", Json::Type::kNumber));
-      l.set_attention_embed_dim(static_cast<int>(v->number()));
+        if (f->cpp_type() == FieldDescriptor::CPPTYPE_BOOL) {
+          reflection->SetBool(&out.layout, f, v.boolean());
+        } else if (f->cpp_type() == FieldDescriptor::CPPTYPE_STRING) {
+          reflection->SetString(&out.layout, f, v.string());
+        } else if (f->cpp_type() == FieldDescriptor::CPPTYPE_INT32) {
+          reflection->SetInt32(&out.layout, f, static_cast<int32_t>(v.number()));
+        } else {
+          reflection->SetInt64(&out.layout, f, static_cast<int64_t>(v.number()));
+        }
+      }
       const Json& t_env = (*json)["t_env"];
       out.t_env = t_env.type() == Json::Type::kNumber ? static_cast<int64_t>(t_env.number()) : 0;
       has_layout = true;
