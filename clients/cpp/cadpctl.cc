@@ -22,6 +22,8 @@
 //   cadpctl pause|resume|stop|delete|checkpoint RUN_ID
 //   cadpctl phase RUN_ID advising|pruning        set the CADP phase from now on
 //   cadpctl metrics RUN_ID [--json]              the run's metrics records
+//   cadpctl session-q RUN_ID                     the server's decentralized Act in a client
+//                                                session on the steps of `act --json` (stdin)
 //   cadpctl policy-q FILE                        the file's forward (no server) on the steps of
 //                                                `act --json` read from stdin
 #include <unistd.h>
@@ -47,6 +49,7 @@
 #include "core/envs/combat/scripted.h"
 #include "core/util/json.h"
 #include "core/util/rng.h"
+#include "core/util/status_macros.h"
 #include "google/protobuf/util/json_util.h"
 
 ABSL_FLAG(std::string, address, "127.0.0.1:50051", "cadp-server host:port");
@@ -96,7 +99,8 @@ constexpr char kUsage[] =
     "  phase RUN_ID advising|pruning\n"
     "                              set the CADP phase from now on (the schedule no longer does)\n"
     "  metrics RUN_ID [--json]     the run's metrics records (JSON lines with --json)\n"
-    "  policy-q FILE               the file's forward, no server, on `act --json` from stdin";
+    "  policy-q FILE               the file's forward, no server, on `act --json` from stdin\n"
+    "  session-q RUN_ID            the server's decentralized Act in a session, same input";
 
 int Fail(const absl::Status& status) {
   std::cerr << "cadpctl: " << absl::StatusCodeToString(status.code()) << ": " << status.message()
@@ -599,24 +603,67 @@ int Metrics(Client& client, const std::string& run_id) {
   return 0;
 }
 
+// The steps of `act --json`: observations [N*O] and avail_actions [N*A] per step.
+struct RecordedSteps {
+  std::vector<std::vector<float>> observations;
+  std::vector<std::vector<uint8_t>> avail_actions;
+};
+
+absl::StatusOr<RecordedSteps> ReadSteps(std::istream& in) {
+  const std::string text(std::istreambuf_iterator<char>(in), {});
+  ASSIGN_OR_RETURN(Json input, Json::Parse(text));
+  RecordedSteps steps;
+  for (const Json& step : input["steps"].items()) {
+    std::vector<float>& obs = steps.observations.emplace_back();
+    for (const Json& x : step["observations"].items())
+      obs.push_back(static_cast<float>(x.number()));
+    std::vector<uint8_t>& avail = steps.avail_actions.emplace_back();
+    for (const Json& x : step["avail_actions"].items()) avail.push_back(x.number() != 0);
+  }
+  return steps;
+}
+
+// Acts greedily, decentralized, on recorded observations in a client session of the server
+// (the session path of PolicyService.Act); prints {"q_values": [...], "actions": [...]}.
+int SessionQ(Client& client, const std::string& run_id) {
+  auto steps = ReadSteps(std::cin);
+  if (!steps.ok()) return Fail(steps.status());
+  auto run = client.GetRun(run_id);
+  if (!run.ok()) return Fail(run.status());
+  const int n = run->spec().n_agents();
+  const std::string session = absl::StrCat("cadpctl-", getpid());
+  ActOptions options;
+  options.return_q_values = true;
+  Json q_out = Json::Array(), actions_out = Json::Array();
+  absl::Status status;
+  for (size_t t = 0; t < steps->observations.size() && status.ok(); ++t) {
+    auto act = client.ActSession(run_id, session, steps->observations[t], 1, n,
+                                 steps->avail_actions[t], /*reset=*/t == 0, options);
+    if (!act.ok()) {
+      status = act.status();
+      break;
+    }
+    q_out.Append(FloatArray(act->q_values));
+    actions_out.Append(IntArray(act->actions));
+  }
+  if (!steps->observations.empty()) client.CloseSession(run_id, session).IgnoreError();
+  if (!status.ok()) return Fail(status);
+  std::cout << Json::Object({{"q_values", q_out}, {"actions", actions_out}}).Dump() << "\n";
+  return 0;
+}
+
 // Reads `act --json` from stdin and runs the file's forward on its observations, with the last
 // actions the file's own greedy choices (equal to the server's when the Q-values agree).
 int PolicyQ(const std::string& path) {
   auto policy = DecentralizedPolicy::Load(path);
   if (!policy.ok()) return Fail(policy.status());
-  const std::string text(std::istreambuf_iterator<char>(std::cin), {});
-  auto input = Json::Parse(text);
-  if (!input.ok()) return Fail(input.status());
+  auto steps = ReadSteps(std::cin);
+  if (!steps.ok()) return Fail(steps.status());
   policy->Reset(1);
   Json q_out = Json::Array(), actions_out = Json::Array();
-  for (const Json& step : (*input)["steps"].items()) {
-    std::vector<float> obs;
-    for (const Json& x : step["observations"].items())
-      obs.push_back(static_cast<float>(x.number()));
-    std::vector<uint8_t> avail;
-    for (const Json& x : step["avail_actions"].items()) avail.push_back(x.number() != 0);
+  for (size_t t = 0; t < steps->observations.size(); ++t) {
     std::vector<float> q;
-    auto actions = policy->Act(obs, avail, &q);
+    auto actions = policy->Act(steps->observations[t], steps->avail_actions[t], &q);
     if (!actions.ok()) return Fail(actions.status());
     q_out.Append(FloatArray(q));
     actions_out.Append(IntArray(*actions));
@@ -670,6 +717,7 @@ int main(int argc, char** argv) {
   if (command == "phase" && args.size() == 4)
     return cadp::SetPhaseCommand(client, args[2], args[3]);
   if (command == "metrics" && args.size() == 3) return cadp::Metrics(client, args[2]);
+  if (command == "session-q" && args.size() == 3) return cadp::SessionQ(client, args[2]);
   std::cerr << cadp::kUsage << "\n";
   return 2;
 }

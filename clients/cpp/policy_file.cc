@@ -96,6 +96,11 @@ absl::StatusOr<ExportedPolicy> ReadPolicyFile(const std::string& path) {
       for (const google::protobuf::FieldDescriptor* f : LayoutFields()) {
         const Json& v = (*json)[f->name()];
         const Json::Type want = JsonType(f);
+        // A writer may spell a flag 0/1 (numpy's bool_ through int()).
+        if (want == Json::Type::kBool && v.type() == Json::Type::kNumber) {
+          reflection->SetBool(&out.layout, f, v.number() != 0);
+          continue;
+        }
         if (v.type() != want) {
           return absl::InvalidArgumentError(
               absl::StrCat(path, ": ", kPolicyLayoutMember, " lacks field '", f->name(), "'"));

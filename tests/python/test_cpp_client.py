@@ -152,6 +152,39 @@ def test_cpp_forward_of_the_file_equals_server_decentralized_act(trained, export
     assert local["actions"] == [s["actions"] for s in record["steps"]]
 
 
+def test_server_session_act_equals_env_act_and_the_file(trained, exported):
+    record, local = server_and_file_q(trained, exported)
+    session = cadpctl(trained["address"], "session-q", trained["run_id"],
+                      stdin=json.dumps(record))
+    assert session.returncode == 0, session.stderr
+    session_q = np.array(json.loads(session.stdout)["q_values"])
+    np.testing.assert_allclose(session_q, [s["q_values"] for s in record["steps"]],
+                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(session_q, local["q_values"], rtol=1e-5, atol=1e-5)
+
+
+def test_decentralized_q_of_agent_i_ignores_agent_j_observations(trained, exported):
+    # CADP(D): agent i's Q-values depend only on its own observation history, in the server's
+    # session Act and in the file's forward alike. Perturb agent 1's observations at every step.
+    record, _ = server_and_file_q(trained, exported)
+    n, o = record["n_agents"], record["obs_size"]
+    rng = np.random.default_rng(0)
+    perturbed = json.loads(json.dumps(record))
+    for step in perturbed["steps"]:
+        obs = np.array(step["observations"]).reshape(n, o)
+        obs[1] += rng.normal(size=o)
+        step["observations"] = obs.ravel().tolist()
+    a = record["n_actions"]
+    for args in (["policy-q", exported], ["session-q", trained["run_id"]]):
+        base = cadpctl(trained["address"], *args, stdin=json.dumps(record))
+        moved = cadpctl(trained["address"], *args, stdin=json.dumps(perturbed))
+        assert base.returncode == 0 and moved.returncode == 0, (base.stderr, moved.stderr)
+        q0 = np.array(json.loads(base.stdout)["q_values"]).reshape(-1, n, a)
+        q1 = np.array(json.loads(moved.stdout)["q_values"]).reshape(-1, n, a)
+        np.testing.assert_allclose(q1[:, [0, 2]], q0[:, [0, 2]], atol=1e-6, err_msg=args[0])
+        assert not np.allclose(q1[:, 1], q0[:, 1]), args[0]
+
+
 def test_cpp_forward_differs_from_centralized_act(trained, exported):
     # Honesty check: the file's forward is the decentralized one, not a copy of whatever the
     # server computed (centralized Q-values of the same observations differ).
