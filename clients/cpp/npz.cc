@@ -45,6 +45,9 @@ uint64_t Get(const std::string& s, size_t at, int bytes) {
   return v;
 }
 
+// Whether [at, at + n) lies inside a buffer of `size` bytes (no overflow for forged offsets).
+bool Fits(size_t size, uint64_t at, uint64_t n) { return at <= size && n <= size - at; }
+
 constexpr char kNpyMagic[] = "\x93NUMPY";
 
 const char* Descr(NpyArray::Type t) {
@@ -168,6 +171,14 @@ absl::StatusOr<NpyArray> DecodeNpy(const std::string& bytes, const std::string& 
     }
     a.shape.push_back(v);
   }
+  // The element count, bounded by the payload (a forged shape must not overflow).
+  uint64_t count = 1;
+  for (int64_t d : a.shape) {
+    if (d != 0 && count > (bytes.size() + 1) / static_cast<uint64_t>(d)) {
+      return bad(absl::StrCat("shape ", *shape, " exceeds the payload"));
+    }
+    count *= static_cast<uint64_t>(d);
+  }
   const std::string type = descr->size() >= 2 ? descr->substr(1, descr->size() - 2) : "";
   size_t item = 0;
   if (type == "<f4" || type == "<f8") {
@@ -182,7 +193,7 @@ absl::StatusOr<NpyArray> DecodeNpy(const std::string& bytes, const std::string& 
   } else {
     return bad(absl::StrCat("unsupported dtype ", *descr));
   }
-  const size_t n = static_cast<size_t>(a.size());
+  const size_t n = static_cast<size_t>(count);
   if (bytes.size() - data_at < n * item) {
     return bad(absl::StrCat("payload has ", bytes.size() - data_at, " bytes, shape [",
                             absl::StrJoin(a.shape, ","), "] needs ", n * item));
@@ -308,25 +319,30 @@ absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
   if ((entries == 0xFFFF || central_at == 0xFFFFFFFFu) && eocd >= 20 &&
       Get(zip, eocd - 20, 4) == 0x07064b50) {
     const uint64_t z64 = Get(zip, eocd - 20 + 8, 8);
-    if (z64 + 56 > zip.size() || Get(zip, z64, 4) != 0x06064b50) return bad("bad zip64 record");
+    if (!Fits(zip.size(), z64, 56) || Get(zip, z64, 4) != 0x06064b50)
+      return bad("bad zip64 record");
     entries = Get(zip, z64 + 32, 8);
     central_at = Get(zip, z64 + 48, 8);
   }
   std::vector<NpyArray> out;
   size_t at = central_at;
   for (uint64_t e = 0; e < entries; ++e) {
-    if (at + 46 > zip.size() || Get(zip, at, 4) != 0x02014b50) return bad("bad central directory");
+    if (!Fits(zip.size(), at, 46) || Get(zip, at, 4) != 0x02014b50)
+      return bad("bad central directory");
     const uint64_t method = Get(zip, at + 10, 2);
     const uint32_t crc = static_cast<uint32_t>(Get(zip, at + 16, 4));
     uint64_t compressed = Get(zip, at + 20, 4), size = Get(zip, at + 24, 4);
     const size_t name_len = Get(zip, at + 28, 2), extra_len = Get(zip, at + 30, 2),
                  comment_len = Get(zip, at + 32, 2);
     uint64_t local = Get(zip, at + 42, 4);
-    if (at + 46 + name_len + extra_len > zip.size()) return bad("truncated central directory");
+    if (!Fits(zip.size(), at, 46 + name_len + extra_len + comment_len))
+      return bad("truncated central directory");
     const std::string member = zip.substr(at + 46, name_len);
     // Zip64 extended information: the 8-byte values of the fields saturated above, in order.
-    for (size_t x = at + 46 + name_len; x + 4 <= at + 46 + name_len + extra_len;) {
+    const size_t extra_end = at + 46 + name_len + extra_len;
+    for (size_t x = at + 46 + name_len; x + 4 <= extra_end;) {
       const uint64_t id = Get(zip, x, 2), len = Get(zip, x + 2, 2);
+      if (x + 4 + len > extra_end) return bad("bad extra field");
       if (id == 0x0001) {
         size_t f = x + 4;
         if (size == 0xFFFFFFFFu && f + 8 <= x + 4 + len) size = Get(zip, f, 8), f += 8;
@@ -341,9 +357,12 @@ absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
           absl::StrCat(path, ": member ", member,
                        " is compressed (np.savez_compressed); write policy files with np.savez"));
     }
-    if (local + 30 > zip.size() || Get(zip, local, 4) != 0x04034b50) return bad("bad local header");
+    if (!Fits(zip.size(), local, 30) || Get(zip, local, 4) != 0x04034b50)
+      return bad("bad local header");
     const uint64_t data_at = local + 30 + Get(zip, local + 26, 2) + Get(zip, local + 28, 2);
-    if (data_at + size > zip.size()) return bad(absl::StrCat("member ", member, " is truncated"));
+    if (!Fits(zip.size(), data_at, size)) {
+      return bad(absl::StrCat("member ", member, " is truncated"));
+    }
     const std::string data = zip.substr(data_at, size);
     if (Crc32(data) != crc) {
       return absl::DataLossError(absl::StrCat(path, ": member ", member, " fails its CRC check"));

@@ -3,6 +3,8 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 
 #include "clients/cpp/decentralized_policy.h"
@@ -54,6 +56,38 @@ TEST(Npz, MissingAndBrokenFilesAreErrors) {
   std::fclose(f);
   EXPECT_EQ(ReadNpz(path).status().code(), absl::StatusCode::kInvalidArgument);
   std::remove(path.c_str());
+}
+
+// Every truncation is an error and no single corrupted byte crashes the reader (run under the
+// sanitizers too): forged sizes and offsets are bounded by the file.
+TEST(Npz, TruncatedAndCorruptedFilesNeverCrash) {
+  const std::string path = TempPath("npz_fuzz"), bad = TempPath("npz_fuzz_bad");
+  ASSERT_TRUE(WriteNpz(path, {NpyArray::Float("w", {2, 2}, {1, 2, 3, 4}),
+                              NpyArray::Bytes("__layout__", {'{', '}'})})
+                  .ok());
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto write = [&](const std::string& content) {
+    std::ofstream out(bad, std::ios::binary | std::ios::trunc);
+    out.write(content.data(), static_cast<std::streamsize>(content.size()));
+  };
+  for (size_t cut = 0; cut < bytes.size(); ++cut) {
+    write(bytes.substr(0, cut));
+    EXPECT_FALSE(ReadNpz(bad).ok()) << "cut at " << cut;
+  }
+  for (size_t at = 0; at < bytes.size(); ++at) {
+    for (unsigned char value : {0x00, 0xFF, 0x7F}) {
+      std::string corrupted = bytes;
+      corrupted[at] = static_cast<char>(value);
+      write(corrupted);
+      ReadNpz(bad).IgnoreError();  // ok or an error, never a crash
+    }
+  }
+  std::remove(path.c_str());
+  std::remove(bad.c_str());
 }
 
 class DecentralizedPolicyTest : public ::testing::TestWithParam<AgentConfig> {};
