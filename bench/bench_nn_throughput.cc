@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <string>
 #include <vector>
 
 #include "core/nn/gradcheck.h"
@@ -73,6 +74,8 @@ void Report(const char* name, const Timing& t) {
 
 int Main(int argc, char** argv) {
   const int repeats = argc > 1 ? std::atoi(argv[1]) : 15;
+  // `bench_nn_throughput N whole` times only the whole pass (for profiling it alone).
+  const bool whole_only = argc > 2 && std::string(argv[2]) == "whole";
   Rng rng(1);
   Linear<float> fc1(kInput, kHidden, true, &rng);
   GRUCell<float> rnn(kHidden, kHidden, &rng);
@@ -103,12 +106,12 @@ int Main(int argc, char** argv) {
     tape.Reset();
     ZeroGrad(params);
     Var<float> xv = tape.InputRef(&x);
-    Var<float> e = Relu(fc1.Forward(tape, xv));
+    Var<float> e = fc1.Forward(tape, xv, Activation::kRelu);
     Var<float> h = rnn.Unroll(tape, e, tape.InputRef(&h0), kSteps);
     auto advice = att.Forward(tape, xv, kAgents);
-    Var<float> m = Relu(fc2.Forward(tape, advice.z));
-    Var<float> u = Relu(fc_inter.Forward(tape, ConcatCols<float>({h, m})));
-    Var<float> q = fc_last2.Forward(tape, Relu(fc_last0.Forward(tape, u)));
+    Var<float> m = fc2.Forward(tape, advice.z, Activation::kRelu);
+    Var<float> u = fc_inter.Forward(tape, ConcatCols<float>({h, m}), Activation::kRelu);
+    Var<float> q = fc_last2.Forward(tape, fc_last0.Forward(tape, u, Activation::kRelu));
     Var<float> td = Mean(Square(GatherCols(q, actions)));
     Var<float> pruning =
         Scale(MaskedMean(Log(AddScalar(advice.confidence, 1e-8f)), diagonal), -1.0f);
@@ -134,12 +137,12 @@ int Main(int argc, char** argv) {
   auto forward_only = [&]() {
     tape.Reset();
     Var<float> xv = tape.InputRef(&x);
-    Var<float> e = Relu(fc1.Forward(tape, xv));
+    Var<float> e = fc1.Forward(tape, xv, Activation::kRelu);
     Var<float> h = rnn.Unroll(tape, e, tape.InputRef(&h0), kSteps);
     auto advice = att.Forward(tape, xv, kAgents);
-    Var<float> m = Relu(fc2.Forward(tape, advice.z));
-    Var<float> u = Relu(fc_inter.Forward(tape, ConcatCols<float>({h, m})));
-    fc_last2.Forward(tape, Relu(fc_last0.Forward(tape, u)));
+    Var<float> m = fc2.Forward(tape, advice.z, Activation::kRelu);
+    Var<float> u = fc_inter.Forward(tape, ConcatCols<float>({h, m}), Activation::kRelu);
+    fc_last2.Forward(tape, fc_last0.Forward(tape, u, Activation::kRelu));
     return tape.gemm_flops();
   };
   Adam<float> adam(params, {.lr = 5e-4});
@@ -148,13 +151,15 @@ int Main(int argc, char** argv) {
     return 0.0;
   };
 
-  Report("gru_unroll_fwd_bwd", Measure(gru_block, 2, repeats));
-  Report("attention_fwd_bwd", Measure(attention_block, 2, repeats));
-  const Timing adam_t = Measure(adam_step, 2, repeats);
-  std::printf("block=adam_step ms=%.3f params=%zu\n", adam_t.ms, params.size());
-  tape.set_grad_enabled(false);
-  Report("forward_only_no_grad", Measure(forward_only, 2, repeats));
-  tape.set_grad_enabled(true);
+  if (!whole_only) {
+    Report("gru_unroll_fwd_bwd", Measure(gru_block, 2, repeats));
+    Report("attention_fwd_bwd", Measure(attention_block, 2, repeats));
+    const Timing adam_t = Measure(adam_step, 2, repeats);
+    std::printf("block=adam_step ms=%.3f params=%zu\n", adam_t.ms, params.size());
+    tape.set_grad_enabled(false);
+    Report("forward_only_no_grad", Measure(forward_only, 2, repeats));
+    tape.set_grad_enabled(true);
+  }
   const Timing whole = Measure(whole_pass, 3, repeats);
   Report("whole_pass_fwd_bwd", whole);
   std::printf("rows=%lld steps=%lld tape_nodes=%d\n", static_cast<long long>(kRows),

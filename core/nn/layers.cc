@@ -55,8 +55,8 @@ Linear<T>::Linear(Index in_features, Index out_features, bool bias, Rng* rng)
 }
 
 template <typename T>
-Var<T> Linear<T>::Forward(Tape<T>& tape, Var<T> x) {
-  return nn::LinearOp(x, tape.Param(&weight_), has_bias_ ? tape.Param(&bias_) : Var<T>());
+Var<T> Linear<T>::Forward(Tape<T>& tape, Var<T> x, Activation act) {
+  return nn::LinearOp(x, tape.Param(&weight_), has_bias_ ? tape.Param(&bias_) : Var<T>(), act);
 }
 
 template <typename T>

@@ -41,8 +41,8 @@ class Linear : public Module<T> {
  public:
   Linear(Index in_features, Index out_features, bool bias, Rng* rng);
 
-  // x [R, in] -> [R, out].
-  Var<T> Forward(Tape<T>& tape, Var<T> x);
+  // x [R, in] -> act([R, out]); Activation::kRelu fuses the ReLU that follows most layers.
+  Var<T> Forward(Tape<T>& tape, Var<T> x, Activation act = Activation::kNone);
 
   Index in_features() const { return weight_.value.cols(); }
   Index out_features() const { return weight_.value.rows(); }

@@ -79,27 +79,27 @@ void AccumulateReduced(Tape<T>& tape, int id, Broadcast kind, const Mat<T>& g) {
 // ---- Products ----
 
 // dst (=|+=) a * b, in blocks of rows when a is tall: each block's output stays in cache between
-// Eigen's zero fill and its accumulation (5-10% faster on the learner's [11360, k] products).
-template <typename Dst, typename A, typename B>
-void TallProduct(Dst& dst, const A& a, const B& b, bool overwrite) {
+// Eigen's zero fill, its accumulation and `epilogue(first_row, count)` (the bias and activation),
+// 5-10% faster on the learner's [11360, k] products.
+template <typename Dst, typename A, typename B, typename Epilogue>
+void TallProduct(Dst& dst, const A& a, const B& b, bool overwrite, Epilogue epilogue) {
   constexpr Index kChunk = 2048;
   const Index rows = a.rows();
-  if (rows < 2 * kChunk) {
-    if (overwrite) {
-      dst.noalias() = a * b;
-    } else {
-      dst.noalias() += a * b;
-    }
-    return;
-  }
-  for (Index r = 0; r < rows; r += kChunk) {
-    const Index n = std::min(kChunk, rows - r);
+  const Index chunk = rows < 2 * kChunk ? rows : kChunk;
+  for (Index r = 0; r < rows; r += chunk) {
+    const Index n = std::min(chunk, rows - r);
     if (overwrite) {
       dst.middleRows(r, n).noalias() = a.middleRows(r, n) * b;
     } else {
       dst.middleRows(r, n).noalias() += a.middleRows(r, n) * b;
     }
+    epilogue(r, n);
   }
+}
+
+template <typename Dst, typename A, typename B>
+void TallProduct(Dst& dst, const A& a, const B& b, bool overwrite) {
+  TallProduct(dst, a, b, overwrite, [](Index, Index) {});
 }
 
 template <typename T>
@@ -123,33 +123,55 @@ void MatMulBackward(Tape<T>& tape, Node<T>& n) {
   }
 }
 
+// The backward of a x b^T for the result's gradient g.
 template <typename T>
-void MatMulNTBackward(Tape<T>& tape, Node<T>& n) {
+void MatMulNTBackwardWith(Tape<T>& tape, Node<T>& n, const Mat<T>& g) {
   const Mat<T>& a = tape.value(n.in[0]);
   const Mat<T>& b = tape.value(n.in[1]);
   bool ow = false;
   if (tape.requires_grad(n.in[0])) {
     Mat<T>& ga = tape.GradFor(n.in[0], &ow);
-    TallProduct(ga, n.grad, b, ow);
+    TallProduct(ga, g, b, ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.rows());
   }
   if (tape.requires_grad(n.in[1])) {
     Mat<T>& gb = tape.GradFor(n.in[1], &ow);
     if (ow) {
-      gb.noalias() = n.grad.transpose() * a;
+      gb.noalias() = g.transpose() * a;
     } else {
-      gb.noalias() += n.grad.transpose() * a;
+      gb.noalias() += g.transpose() * a;
     }
     tape.AddGemmFlops(a.rows(), a.cols(), b.rows());
   }
 }
 
 template <typename T>
+void MatMulNTBackward(Tape<T>& tape, Node<T>& n) {
+  MatMulNTBackwardWith(tape, n, n.grad);
+}
+
+// in = {x, w, bias?}; i[0] = 1 for a fused ReLU; aux[0] = the pre-activation gradient.
+template <typename T>
 void LinearBackward(Tape<T>& tape, Node<T>& n) {
-  MatMulNTBackward(tape, n);
-  if (n.in.size() > 2 && tape.requires_grad(n.in[2])) {
-    tape.AccumulateGrad(n.in[2], n.grad.colwise().sum());
+  const bool has_bias = n.in.size() > 2 && tape.requires_grad(n.in[2]);
+  if (n.i[0] == 0) {
+    if (has_bias) tape.AccumulateGrad(n.in[2], n.grad.colwise().sum());
+    MatMulNTBackwardWith(tape, n, n.grad);
+    return;
   }
+  // ReLU: dpre = g * (y > 0), with the bias gradient summed from the same cached rows.
+  Mat<T>& dpre = n.aux[0];
+  dpre.resize(n.grad.rows(), n.grad.cols());
+  Mat<T>* gb = has_bias ? &tape.ZeroedGrad(n.in[2]) : nullptr;
+  constexpr Index kChunk = 256;
+  for (Index r = 0; r < dpre.rows(); r += kChunk) {
+    const Index count = std::min(kChunk, dpre.rows() - r);
+    dpre.middleRows(r, count).array() =
+        n.grad.middleRows(r, count).array() *
+        (n.value.middleRows(r, count).array() > T(0)).template cast<T>();
+    if (gb != nullptr) *gb += dpre.middleRows(r, count).colwise().sum();
+  }
+  MatMulNTBackwardWith(tape, n, dpre);
 }
 
 template <typename T>
@@ -554,15 +576,29 @@ void Axpy(T alpha, const T* __restrict x, T* __restrict y, Index n) {
 template <int kDim, typename T>
 void WeightedRowSum(const T* w, const T* rows, Index stride, Index count, Index n_dim, bool assign,
                     T* __restrict tmp, T* __restrict dst) {
-  const Index n = kDim > 0 ? kDim : n_dim;
-  for (Index e = 0; e < n; ++e) tmp[e] = 0;
-  for (Index j = 0; j < count; ++j) {
-    if (w[j] != T(0)) Axpy<kDim>(w[j], rows + j * stride, tmp, n);
-  }
-  if (assign) {
-    for (Index e = 0; e < n; ++e) dst[e] = tmp[e];
+  if constexpr (kDim > 0) {
+    // The sum lives in registers (a 32-float head is two AVX-512 vectors).
+    using Vec = Eigen::Matrix<T, 1, kDim>;
+    Vec acc = Vec::Zero();
+    for (Index j = 0; j < count; ++j)
+      acc.noalias() += w[j] * Eigen::Map<const Vec>(rows + j * stride);
+    Eigen::Map<Vec> out(dst);
+    if (assign) {
+      out = acc;
+    } else {
+      out += acc;
+    }
   } else {
-    for (Index e = 0; e < n; ++e) dst[e] += tmp[e];
+    const Index n = n_dim;
+    for (Index e = 0; e < n; ++e) tmp[e] = 0;
+    for (Index j = 0; j < count; ++j) {
+      if (w[j] != T(0)) Axpy<kDim>(w[j], rows + j * stride, tmp, n);
+    }
+    if (assign) {
+      for (Index e = 0; e < n; ++e) dst[e] = tmp[e];
+    } else {
+      for (Index e = 0; e < n; ++e) dst[e] += tmp[e];
+    }
   }
 }
 
@@ -776,19 +812,32 @@ Var<T> MatMulNT(Var<T> a, Var<T> b) {
 }
 
 template <typename T>
-Var<T> LinearOp(Var<T> x, Var<T> w, Var<T> bias) {
+Var<T> LinearOp(Var<T> x, Var<T> w, Var<T> bias, Activation act) {
   Tape<T>& tape = TapeOf(x);
   CADP_CHECK(x.cols() == w.cols()) << "Linear: input has " << x.cols() << " features, weight ["
                                    << w.rows() << "," << w.cols() << "]";
-  Var<T> out = bias.valid() ? tape.NewNode(&LinearBackward<T>, {x, w, bias})
-                            : tape.NewNode(&LinearBackward<T>, {x, w});
-  Mat<T>& y = NodeOf(out).value;
-  y.resize(x.rows(), w.rows());
-  TallProduct(y, x.value(), w.value().transpose(), true);
   if (bias.valid()) {
     CADP_CHECK(bias.rows() == 1 && bias.cols() == w.rows()) << "Linear: bias shape";
-    y.rowwise() += bias.value().row(0);
   }
+  Var<T> out = bias.valid() ? tape.NewNode(&LinearBackward<T>, {x, w, bias})
+                            : tape.NewNode(&LinearBackward<T>, {x, w});
+  Node<T>& n = NodeOf(out);
+  const bool relu = act == Activation::kRelu;
+  n.i[0] = relu ? 1 : 0;
+  n.aux.resize(1);
+  Mat<T>& y = n.value;
+  y.resize(x.rows(), w.rows());
+  const Mat<T>* b = bias.valid() ? &bias.value() : nullptr;
+  TallProduct(y, x.value(), w.value().transpose(), true, [&](Index r, Index count) {
+    auto block = y.middleRows(r, count);
+    if (b != nullptr && relu) {
+      block = (block.rowwise() + b->row(0)).cwiseMax(T(0));
+    } else if (b != nullptr) {
+      block.rowwise() += b->row(0);
+    } else if (relu) {
+      block = block.cwiseMax(T(0));
+    }
+  });
   tape.AddGemmFlops(x.rows(), w.rows(), x.cols());
   return out;
 }
@@ -1275,7 +1324,7 @@ Var<T> AttentionApply(Var<T> c, Var<T> v, Index group, Index heads) {
 #define CADP_NN_INSTANTIATE_OPS(T)                                                     \
   template Var<T> MatMul(Var<T>, Var<T>);                                              \
   template Var<T> MatMulNT(Var<T>, Var<T>);                                            \
-  template Var<T> LinearOp(Var<T>, Var<T>, Var<T>);                                    \
+  template Var<T> LinearOp(Var<T>, Var<T>, Var<T>, Activation);                        \
   template Var<T> BatchMatMul(Var<T>, Var<T>, Index);                                  \
   template Var<T> Add(Var<T>, Var<T>);                                                 \
   template Var<T> Sub(Var<T>, Var<T>);                                                 \

@@ -26,10 +26,13 @@ Var<T> MatMul(Var<T> a, Var<T> b);
 // a [m, k] x b^T with b [n, k] (a weight stored [out, in], as PyTorch does).
 template <typename T>
 Var<T> MatMulNT(Var<T> a, Var<T> b);
-// PyTorch's Linear, fused: x [R, in] w^T (w [out, in]) + bias ([1, out]; pass an invalid Var()
-// for none).
+// An activation fused into LinearOp: applied to each block of rows while it is in cache, and its
+// backward folded into the bias-gradient pass.
+enum class Activation { kNone, kRelu };
+// PyTorch's Linear, fused: act(x [R, in] w^T (w [out, in]) + bias ([1, out]; pass an invalid
+// Var() for none)).
 template <typename T>
-Var<T> LinearOp(Var<T> x, Var<T> w, Var<T> bias);
+Var<T> LinearOp(Var<T> x, Var<T> w, Var<T> bias, Activation act = Activation::kNone);
 // Block-diagonal batch of small products: a [G*m, k], b [G*k, n] -> [G*m, n], block g of the
 // result = a's rows [g*m, (g+1)*m) times b's rows [g*k, (g+1)*k). (QMIX's per-row hypernetwork
 // weights: q [B*T, N] as G = B*T blocks of [1, N] times W1 [B*T*N, E].)

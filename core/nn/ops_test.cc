@@ -46,6 +46,30 @@ TEST(OpsGradTest, LinearWithAndWithoutBias) {
                   {RandomMatrix(6, 3, &rng), RandomMatrix(4, 3, &rng)});
 }
 
+TEST(OpsGradTest, LinearWithFusedRelu) {
+  Rng rng(20);
+  const MatrixD x = RandomMatrix(6, 3, &rng), w = RandomMatrix(4, 3, &rng);
+  const MatrixD b = RandomMatrix(1, 4, &rng);
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) { return LinearOp(v[0], v[1], v[2], Activation::kRelu); },
+      {x, w, b});
+  EXPECT_GRADS_OK(
+      [](Tape<double>&, const In& v) {
+        return LinearOp(v[0], v[1], Var<double>(), Activation::kRelu);
+      },
+      {x, w});
+  Tape<double> tape;
+  Var<double> fused = LinearOp(tape.Input(x), tape.Input(w), tape.Input(b), Activation::kRelu);
+  Var<double> plain = Relu(LinearOp(tape.Input(x), tape.Input(w), tape.Input(b)));
+  EXPECT_EQ(fused.value(), plain.value());
+  // Tall inputs take the row-blocked path (blocks of 2048 rows with the epilogue per block).
+  const MatrixD tall = RandomMatrix(5000, 3, &rng);
+  Var<double> tall_fused =
+      LinearOp(tape.Input(tall), tape.Input(w), tape.Input(b), Activation::kRelu);
+  const MatrixD expect = ((tall * w.transpose()).rowwise() + b.row(0)).cwiseMax(0.0);
+  EXPECT_LT((tall_fused.value() - expect).cwiseAbs().maxCoeff(), 1e-14);
+}
+
 TEST(OpsGradTest, BatchMatMul) {
   Rng rng(3);
   EXPECT_GRADS_OK([](Tape<double>&, const In& x) { return BatchMatMul(x[0], x[1], 3); },
