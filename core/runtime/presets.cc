@@ -41,10 +41,13 @@ void ApplyScenarioValues(const PresetDef& p, absl::string_view scenario, RunConf
     c.t_max = 4050000;
     c.pruning.start_t_env = 3000000;
   } else if (scenario == "combat/3m") {
-    // Our budget for the easy 3m (not in the paper): QMIX-CADP reaches a high win rate well
-    // before 250k steps; pruning then has 150k steps to bring C to the identity.
+    // Our budget for the easy 3m (not in the paper; docs/results.md): CADP(C) wins over 0.9 of
+    // the test episodes by 150k steps, and at alpha 0.5 the confidence rose only ~0.045 per 10k
+    // steps of pruning (measured), so pruning starts at 150k with the paper's marine-map alpha
+    // (1.0, as on 5m_vs_6m) and has 250k steps to bring C to the identity.
     c.t_max = 400000;
-    c.pruning.start_t_env = 250000;
+    c.pruning.start_t_env = 150000;
+    if (cadp) c.pruning.alpha = 1.0;
   } else if (scenario.substr(0, 7) == "matrix/") {
     // One-step games: short runs, frequent target updates.
     c.t_max = 20000;

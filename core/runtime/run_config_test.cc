@@ -68,7 +68,8 @@ TEST(PresetsTest, PaperValuesPerScenario) {
   EXPECT_EQ(PresetConfig("qmix", "combat/corridor")->exploration.epsilon_anneal_t_env, 500000);
   const auto three_m = PresetConfig("qmix_cadp", "combat/3m");
   EXPECT_EQ(three_m->t_max, 400000);
-  EXPECT_EQ(three_m->pruning.start_t_env, 250000);
+  EXPECT_EQ(three_m->pruning.start_t_env, 150000);
+  EXPECT_EQ(three_m->pruning.alpha, 1.0);
   EXPECT_EQ(PresetConfig("vdn_cadp", "")->mixer.kind, MixerKind::kVdn);
   EXPECT_EQ(PresetConfig("iql", "")->agent.kind, AgentKind::kRnn);
   EXPECT_EQ(PresetConfig("iql", "")->mixer.kind, MixerKind::kNone);
