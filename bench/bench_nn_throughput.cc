@@ -7,7 +7,7 @@
 // step. FLOPs are the tape's count of matrix-product work (2 m n k per product, forward and
 // backward), so GFLOP/s says how close the engine's overhead lets the pass get to Eigen's GEMM.
 //
-// Each figure is the fastest of `repeats` passes (argument 1, default 15) after a warm-up, with
+// Each figure is the fastest of `repeats` passes (argument 1, default 30) after a warm-up, with
 // the median wall-clock and thread CPU times beside it. Prints one line per block and ends with
 // `whole_pass_ms=X whole_pass_gflops=Y`.
 #include <algorithm>
@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/nn/gradcheck.h"
@@ -73,7 +74,7 @@ void Report(const char* name, const Timing& t) {
 }
 
 int Main(int argc, char** argv) {
-  const int repeats = argc > 1 ? std::atoi(argv[1]) : 15;
+  const int repeats = argc > 1 ? std::atoi(argv[1]) : 30;
   // `bench_nn_throughput N whole` times only the whole pass (for profiling it alone).
   const bool whole_only = argc > 2 && std::string(argv[2]) == "whole";
   Rng rng(1);
@@ -102,9 +103,9 @@ int Main(int argc, char** argv) {
   for (Index r = 0; r < diagonal.rows(); ++r) diagonal(r, r % kAgents) = 1.0f;
 
   Tape<float> tape;
-  auto whole_pass = [&]() {
-    tape.Reset();
-    ZeroGrad(params);
+  // The CADP agent's centralized forward (the `head` advice path) over all rows: Q and the
+  // confidences.
+  auto agent_forward = [&]() {
     Var<float> xv = tape.InputRef(&x);
     Var<float> e = fc1.Forward(tape, xv, Activation::kRelu);
     Var<float> h = rnn.Unroll(tape, e, tape.InputRef(&h0), kSteps);
@@ -112,9 +113,14 @@ int Main(int argc, char** argv) {
     Var<float> m = fc2.Forward(tape, advice.z, Activation::kRelu);
     Var<float> u = fc_inter.Forward(tape, ConcatCols<float>({h, m}), Activation::kRelu);
     Var<float> q = fc_last2.Forward(tape, fc_last0.Forward(tape, u, Activation::kRelu));
+    return std::make_pair(q, advice.confidence);
+  };
+  auto whole_pass = [&]() {
+    tape.Reset();
+    ZeroGrad(params);
+    auto [q, confidence] = agent_forward();
     Var<float> td = Mean(Square(GatherCols(q, actions)));
-    Var<float> pruning =
-        Scale(MaskedMean(Log(AddScalar(advice.confidence, 1e-8f)), diagonal), -1.0f);
+    Var<float> pruning = Scale(MaskedMean(Log(AddScalar(confidence, 1e-8f)), diagonal), -1.0f);
     tape.Backward(Add(td, pruning));
     return tape.gemm_flops();
   };
@@ -136,13 +142,7 @@ int Main(int argc, char** argv) {
   // The target network's pass: forward only, no gradients recorded.
   auto forward_only = [&]() {
     tape.Reset();
-    Var<float> xv = tape.InputRef(&x);
-    Var<float> e = fc1.Forward(tape, xv, Activation::kRelu);
-    Var<float> h = rnn.Unroll(tape, e, tape.InputRef(&h0), kSteps);
-    auto advice = att.Forward(tape, xv, kAgents);
-    Var<float> m = fc2.Forward(tape, advice.z, Activation::kRelu);
-    Var<float> u = fc_inter.Forward(tape, ConcatCols<float>({h, m}), Activation::kRelu);
-    fc_last2.Forward(tape, fc_last0.Forward(tape, u, Activation::kRelu));
+    agent_forward();
     return tape.gemm_flops();
   };
   Adam<float> adam(params, {.lr = 5e-4});
