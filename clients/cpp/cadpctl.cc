@@ -10,7 +10,8 @@
 //                                                a scripted baseline (random, focus-fire, stop),
 //                                                run in-process: the scripts read true unit
 //                                                positions, which the API does not expose
-//   cadpctl train --scenario S [--preset P] [--t_max T] [--set a.b=v ...] [--watch]
+//   cadpctl train --scenario S [--preset P] [--config FILE.json] [--t_max T] [--set a.b=v ...]
+//                 [--watch]
 //                                                create and start a run; prints its id
 //   cadpctl watch RUN_ID                         a progress line per event until the run ends
 //   cadpctl runs [--json]                        the server's runs, oldest first
@@ -30,6 +31,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <iterator>
 #include <map>
@@ -62,6 +64,9 @@ ABSL_FLAG(std::string, preset, "qmix_cadp", "train: preset (ListPresets)");
 ABSL_FLAG(std::string, scenario, "",
           "train: the run's scenario (default the preset's); attention, act: the environment's "
           "(default the run's)");
+ABSL_FLAG(std::string, config, "",
+          "train: a JSON file holding a partial RunConfig (proto field names), merged over the "
+          "preset before --scenario, --t_max and --set");
 ABSL_FLAG(int64_t, t_max, 0, "train: environment steps of training (0 = the preset's)");
 ABSL_FLAG(std::vector<std::string>, set, {},
           "train: field-path overrides a.b=v; repeat the flag or separate with commas");
@@ -84,7 +89,8 @@ constexpr char kUsage[] =
     "  env-script NAME POLICY [--episodes=K] [--seed=S] [--json]\n"
     "                              scripted baseline (random, focus-fire, stop), in-process:\n"
     "                              episodes, win_rate, mean_return, mean_length\n"
-    "  train --scenario=S [--preset=P] [--t_max=T] [--set a.b=v ...] [--watch]\n"
+    "  train --scenario=S [--preset=P] [--config=FILE.json] [--t_max=T] [--set a.b=v ...]\n"
+    "        [--watch]\n"
     "                              create and start a run; prints its id\n"
     "  watch RUN_ID                a progress line per event until the run ends\n"
     "  runs [--json]               the server's runs\n"
@@ -326,6 +332,16 @@ int Watch(Client& client, const std::string& run_id) {
 
 int Train(Client& client) {
   v1::RunConfig config;
+  if (const std::string path = absl::GetFlag(FLAGS_config); !path.empty()) {
+    std::ifstream in(path);
+    if (!in) return Fail(absl::NotFoundError(absl::StrCat("--config: cannot read ", path)));
+    const std::string text(std::istreambuf_iterator<char>(in), {});
+    auto parsed = google::protobuf::util::JsonStringToMessage(text, &config);
+    if (!parsed.ok()) {
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat("--config ", path, ": ", std::string(parsed.message()))));
+    }
+  }
   if (!absl::GetFlag(FLAGS_scenario).empty()) config.set_scenario(absl::GetFlag(FLAGS_scenario));
   if (absl::GetFlag(FLAGS_t_max) > 0) config.set_t_max(absl::GetFlag(FLAGS_t_max));
   std::map<std::string, std::string> overrides;

@@ -261,3 +261,33 @@ def test_run_control_pause_phase_checkpoint_resume_stop_delete(server):
         assert cadpctl(server.address, "delete", run_id).stdout.strip() == run_id + " deleted"
     proc = cadpctl(server.address, "pause", run_id)
     assert proc.returncode == 1 and "NOT_FOUND" in proc.stderr
+
+
+def test_train_with_a_json_config_and_overrides(server, tmp_path):
+    config = tmp_path / "config.json"
+    config.write_text(json.dumps({"agent": {"hidden_dim": 16, "kind": "AGENT_KIND_RNN"},
+                                  "learner": {"batch_size": 4}, "t_max": 600}))
+    proc = cadpctl(server.address, "train", "--preset=vdn", "--scenario", SCENARIO,
+                   "--config", str(config), "--set", "learner.lr=0.001", "--watch")
+    assert proc.returncode == 0, proc.stderr
+    run_id = proc.stdout.splitlines()[0]
+    runs = json.loads(cadpctl(server.address, "runs", "--json").stdout)["runs"]
+    run = [r for r in runs if r["run_id"] == run_id][0]
+    assert run["config"]["agent"]["hidden_dim"] == 16 and run["config"]["t_max"] == "600"
+    assert run["config"]["learner"]["lr"] == 0.001 and run["config"]["learner"]["batch_size"] == 4
+    # An RNN agent has no attention; its export still runs in the C++ loader.
+    proc = cadpctl(server.address, "attention", run_id)
+    assert proc.returncode == 1 and "FAILED_PRECONDITION" in proc.stderr
+    path = str(tmp_path / "rnn.npz")
+    assert cadpctl(server.address, "export", run_id, "--out", path).returncode == 0
+    played = cadpctl(server.address, "act", run_id, "--steps=10", "--json").stdout
+    local = json.loads(cadpctl(server.address, "policy-q", path, stdin=played).stdout)
+    assert len(local["q_values"]) >= 2
+    np.testing.assert_allclose(local["q_values"],
+                               [s["q_values"] for s in json.loads(played)["steps"]],
+                               rtol=1e-5, atol=1e-5)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"agent": {"hidden_dimm": 3}}')
+    proc = cadpctl(server.address, "train", "--scenario", SCENARIO, "--config", str(bad))
+    assert proc.returncode == 1 and "INVALID_ARGUMENT" in proc.stderr
+    cadpctl(server.address, "delete", run_id)
