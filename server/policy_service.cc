@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "core/runtime/action_selection.h"
 #include "core/util/status_macros.h"
 #include "protos/tensor_codec.h"
 #include "server/convert.h"
@@ -209,22 +210,11 @@ absl::Status PolicyServiceImpl::DoAct(const v1::ActRequest& request, bool update
   std::vector<int32_t> actions(rows);
   {
     absl::MutexLock rng_lock(&mu_);
+    // Greedy requests draw nothing from the shared stream.
     for (size_t r = 0; r < rows; ++r) {
-      const uint8_t* mask = &avail[r * a];
-      int choice = -1;
-      if (request.epsilon() > 0 && rng_.Uniform() < request.epsilon()) {
-        int count = 0;
-        for (int j = 0; j < a; ++j) count += mask[j];
-        int pick = static_cast<int>(rng_.UniformInt(count));
-        for (int j = 0; j < a && choice < 0; ++j) {
-          if (mask[j] && pick-- == 0) choice = j;
-        }
-      } else {
-        for (int j = 0; j < a; ++j) {
-          if (mask[j] && (choice < 0 || q[r * a + j] > q[r * a + choice])) choice = j;
-        }
-      }
-      actions[r] = choice;
+      Rng none(0);
+      actions[r] = SelectAction(&q[r * a], &avail[r * a], a, request.epsilon(),
+                                request.epsilon() > 0 ? rng_ : none);
     }
   }
   if (update_state) {

@@ -1,9 +1,9 @@
 #include "core/runtime/episode_runner.h"
 
 #include <algorithm>
-#include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "core/runtime/action_selection.h"
 #include "core/util/logging.h"
 
 namespace cadp {
@@ -56,29 +56,8 @@ absl::StatusOr<std::vector<EpisodeSummary>> EpisodeRunner::Run(const Policy& pol
     for (size_t e = 0; e < k; ++e) {
       if (!running[e]) continue;
       for (size_t i = 0; i < n; ++i) {
-        const uint8_t* mask = &avail_[(e * n + i) * a];
-        const float* q = &q_[(e * n + i) * a];
-        int choice = -1;
-        if (rng.Uniform() < epsilon) {
-          int count = 0;
-          for (size_t j = 0; j < a; ++j) count += mask[j];
-          int pick = static_cast<int>(rng.UniformInt(count));
-          for (size_t j = 0; j < a; ++j) {
-            if (mask[j] && pick-- == 0) {
-              choice = static_cast<int>(j);
-              break;
-            }
-          }
-        } else {
-          float best = -std::numeric_limits<float>::infinity();
-          for (size_t j = 0; j < a; ++j) {
-            if (mask[j] && (choice < 0 || q[j] > best)) {
-              best = q[j];
-              choice = static_cast<int>(j);
-            }
-          }
-        }
-        actions_[e * n + i] = choice;
+        actions_[e * n + i] =
+            SelectAction(&q_[(e * n + i) * a], &avail_[(e * n + i) * a], a, epsilon, rng);
       }
       Environment& env = *envs_[e];
       if (records != nullptr) {
