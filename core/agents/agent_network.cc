@@ -130,7 +130,7 @@ typename AgentNetwork<T>::Output AgentNetwork<T>::Forward(nn::Tape<T>& tape, nn:
       << " steps of " << envs << " envs of " << N << " agents with " << layout_.input_size
       << " inputs";
   Output out;
-  nn::Var<T> e = nn::Relu(fc1_->Forward(tape, x));
+  nn::Var<T> e = fc1_->Forward(tape, x, nn::Activation::kRelu);
   if (config_.kind == AgentKind::kRnn) {
     out.hidden = rnn_->Unroll(tape, e, h0, steps);
     out.q = fc2_->Forward(tape, out.hidden);
@@ -146,16 +146,16 @@ typename AgentNetwork<T>::Output AgentNetwork<T>::Forward(nn::Tape<T>& tape, nn:
     // c = I: each agent's message is its own value vector (the authors' att.values).
     z = att_->tovalues().Forward(tape, x);
   }
-  nn::Var<T> m = nn::Relu(fc2_->Forward(tape, z));
+  nn::Var<T> m = fc2_->Forward(tape, z, nn::Activation::kRelu);
   nn::Var<T> u;
   if (config_.advice_path == AdvicePath::kHead) {
     out.hidden = rnn_->Unroll(tape, e, h0, steps);
-    u = nn::Relu(fc_inter_->Forward(tape, nn::ConcatCols<T>({out.hidden, m})));
+    u = fc_inter_->Forward(tape, nn::ConcatCols<T>({out.hidden, m}), nn::Activation::kRelu);
   } else {
     out.hidden = rnn_->Unroll(tape, nn::ConcatCols<T>({e, m}), h0, steps);
     u = out.hidden;
   }
-  out.q = fc_last2_->Forward(tape, nn::Relu(fc_last0_->Forward(tape, u)));
+  out.q = fc_last2_->Forward(tape, fc_last0_->Forward(tape, u, nn::Activation::kRelu));
   return out;
 }
 

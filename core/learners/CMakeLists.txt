@@ -20,7 +20,8 @@ endif()
 
 # The PyTorch oracle for the agent, the mixers and the learner loss: a CTest fixture runs
 # tests/oracle/learner_oracle.py (Debian's python3-torch) into the build directory first; without
-# torch the fixture and the tests fail (they do not skip).
+# torch the fixture and the tests fail (they do not skip). One label: gtest_discover_tests
+# flattens a list of labels.
 if(CADP_BUILD_TESTS)
   set(LEARNER_ORACLE_SCRIPT ${PROJECT_SOURCE_DIR}/tests/oracle/learner_oracle.py)
   set(LEARNER_ORACLE_FIXTURE ${CMAKE_BINARY_DIR}/oracle/learner_oracle.txt)
@@ -38,7 +39,7 @@ if(CADP_BUILD_TESTS)
       CADP_LEARNER_ORACLE_PYTHON="${CADP_ORACLE_PYTHON}")
   cadp_warnings(learner_oracle_test)
   gtest_discover_tests(learner_oracle_test DISCOVERY_TIMEOUT 60
-                       PROPERTIES LABELS "learners;oracle;unit" FIXTURES_REQUIRED learner_oracle)
+                       PROPERTIES LABELS oracle FIXTURES_REQUIRED learner_oracle)
 endif()
 if(CADP_BUILD_BENCHMARKS)
   add_executable(bench_learner_step ${PROJECT_SOURCE_DIR}/bench/bench_learner_step.cc)

@@ -20,8 +20,8 @@ Sequential<T>::Sequential(const std::vector<nn::Index>& sizes, bool last_bias, R
 template <typename T>
 nn::Var<T> Sequential<T>::Forward(nn::Tape<T>& tape, nn::Var<T> x) {
   for (size_t k = 0; k < layers_.size(); ++k) {
-    if (k > 0) x = nn::Relu(x);
-    x = layers_[k]->Forward(tape, x);
+    const bool hidden = k + 1 < layers_.size();
+    x = layers_[k]->Forward(tape, x, hidden ? nn::Activation::kRelu : nn::Activation::kNone);
   }
   return x;
 }
