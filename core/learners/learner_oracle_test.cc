@@ -184,10 +184,11 @@ struct LearnerCase {
   AdvicePath path;
   MixerConfig mixer;
   PruningNormalization normalization;
+  double td_lambda = 0.0;
 };
 
 TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
-  std::vector<LearnerCase> cases(3);
+  std::vector<LearnerCase> cases(4);
   cases[0].key = "qmix";
   cases[0].path = AdvicePath::kHead;
   cases[0].normalization = PruningNormalization::kMeanEntries;
@@ -201,6 +202,9 @@ TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
   cases[2].mixer.qplex_attention_heads = 2;
   cases[2].mixer.qplex_num_kernel = 2;
   cases[2].normalization = PruningNormalization::kMeanEntries;
+  cases[3] = cases[0];
+  cases[3].key = "qmix_lambda";
+  cases[3].td_lambda = 0.6;
   for (auto& c : cases) {
     c.mixer.embed_dim = 6;
     c.mixer.hypernet_embed = 5;
@@ -209,6 +213,7 @@ TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
   const EpisodeBatch batch = Batch();
   for (const LearnerCase& c : cases) {
     LearnerConfig learner;
+    learner.td_lambda = c.td_lambda;
     PruningConfig pruning;
     pruning.normalization = c.normalization;
     auto l = BasicQLearner<double>::Create(Agent(c.path), c.mixer, learner, pruning, Spec(), 1);

@@ -5,7 +5,7 @@ Writes, for fixed random weights and a fixed padded batch of episodes: the CADP 
 and confidence matrices (both advice paths, centralized and decentralized), and for three learner
 set-ups (CADP-QMIX, CADP-QMIX with PyMARL2 hypernetworks, CADP-QPLEX) one learner loss (1-step
 double-Q TD loss + pruning_weight * pruning loss, + QPLEX's attention regularizer) and its gradient
-with respect to every agent and mixer parameter. The networks are written here from the CADP
+with respect to every agent and mixer parameter (plus CADP-QMIX with PyMARL2's TD(lambda) targets). The networks are written here from the CADP
 authors' and PyMARL's equations (cadp-reference.md sections 1-4) the way PyMARL runs them: one
 time step at a time over batch-major tensors, so the C++ time-major unroll is checked against an
 independent formulation.
@@ -249,9 +249,23 @@ class QplexMixer(nn.Module):
         return q_tot.view(bs, -1, 1), self.reg_coef * reg
 
 
-def learner_loss(agent, mixer, normalization):
+def td_lambda_targets(target_tot, mask, td_lambda):
+    """PyMARL2's build_td_lambda_targets on the target Q_tot of slots 1..T (every episode of this
+    batch either runs all T steps or ends in a terminal step, where PyMARL2's recursion and ours
+    agree)."""
+    qs = torch.cat([torch.zeros(B, 1, 1), target_tot], dim=1)  # slots 0..T
+    ret = torch.zeros(B, T + 1, 1)
+    ret[:, -1] = qs[:, -1] * (1 - terminated.sum(dim=1, keepdim=True))
+    for t in range(T - 1, -1, -1):
+        ret[:, t] = td_lambda * GAMMA * ret[:, t + 1] + mask[:, t].unsqueeze(1) * (
+            reward[:, t].unsqueeze(1)
+            + (1 - td_lambda) * GAMMA * qs[:, t + 1] * (1 - terminated[:, t].unsqueeze(1)))
+    return ret[:, :-1]
+
+
+def learner_loss(agent, mixer, normalization, td_lambda=0.0):
     """One PyMARL learner loss (q_learner_teacher / qplex_learner_teacher semantics, with the
-    pruning term applied to QPLEX too)."""
+    pruning term applied to QPLEX too); td_lambda > 0 uses PyMARL2's TD(lambda) targets."""
     target_agent, target_mixer = copy.deepcopy(agent), copy.deepcopy(mixer)
     mac_out, conf = unroll(agent)
     with torch.no_grad():
@@ -278,7 +292,10 @@ def learner_loss(agent, mixer, normalization):
         q_tot, _ = mixer(chosen, state[:, :-1])
         with torch.no_grad():
             target_tot, _ = target_mixer(target_chosen, state[:, 1:])
-    y = reward.unsqueeze(2) + GAMMA * (1 - terminated.unsqueeze(2)) * target_tot
+    if td_lambda > 0:
+        y = td_lambda_targets(target_tot, mask, td_lambda)
+    else:
+        y = reward.unsqueeze(2) + GAMMA * (1 - terminated.unsqueeze(2)) * target_tot
     td = (q_tot - y.detach()) * mask.unsqueeze(2)
     td_loss = (td ** 2).sum() / mask.sum()
     # Pruning loss per valid transition: norm * sum_k sum_i -log(c^k_ii + 1e-8).
@@ -310,16 +327,17 @@ def main():
 
     # Learner losses and gradients.
     setups = {
-        "qmix": (CadpAgent("head"), QMixer(6, 1, 5), "mean_entries"),
-        "qmix2": (CadpAgent("recurrent"), QMixer(6, 2, 5), "sum_agents"),
-        "qplex": (CadpAgent("head"), QplexMixer(6, 2, 5, 2, 0.001), "mean_entries"),
+        "qmix": (CadpAgent("head"), QMixer(6, 1, 5), "mean_entries", 0.0),
+        "qmix2": (CadpAgent("recurrent"), QMixer(6, 2, 5), "sum_agents", 0.0),
+        "qplex": (CadpAgent("head"), QplexMixer(6, 2, 5, 2, 0.001), "mean_entries", 0.0),
+        "qmix_lambda": (CadpAgent("head"), QMixer(6, 1, 5), "mean_entries", 0.6),
     }
-    for key, (agent, mixer, normalization) in setups.items():
+    for key, (agent, mixer, normalization, td_lambda) in setups.items():
         for name, p in agent.state_dict().items():
             put(f"{key}.agent.{name}", p)
         for name, p in mixer.state_dict().items():
             put(f"{key}.mixer.{name}", p)
-        loss, td_loss, pruning = learner_loss(agent, mixer, normalization)
+        loss, td_loss, pruning = learner_loss(agent, mixer, normalization, td_lambda)
         loss.backward()
         put(f"{key}.loss", loss)
         put(f"{key}.td_loss", td_loss)
