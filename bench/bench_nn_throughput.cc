@@ -8,8 +8,9 @@
 // backward), so GFLOP/s says how close the engine's overhead lets the pass get to Eigen's GEMM.
 //
 // Each figure is the fastest of `repeats` passes (argument 1, default 30) after a warm-up, with
-// the median wall-clock and thread CPU times beside it. Prints one line per block and ends with
-// `whole_pass_ms=X whole_pass_gflops=Y`.
+// the median wall-clock and thread CPU times beside it: on a machine shared with other jobs the
+// wall-clock figures include the time the thread waited for a core, cpu_ms does not. Prints one
+// line per block and ends with the wall-clock summary `whole_pass_ms=X whole_pass_gflops=Y`.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -69,8 +70,9 @@ Timing Measure(Fn pass, int warmup, int repeats) {
 }
 
 void Report(const char* name, const Timing& t) {
-  std::printf("block=%s ms=%.3f median_ms=%.3f cpu_ms=%.3f gflop=%.3f gflops=%.1f\n", name, t.ms,
-              t.median_ms, t.cpu_ms, t.gflop, t.gflop / (t.ms * 1e-3));
+  std::printf(
+      "block=%s ms=%.3f median_ms=%.3f cpu_ms=%.3f gflop=%.3f gflops=%.1f cpu_gflops=%.1f\n", name,
+      t.ms, t.median_ms, t.cpu_ms, t.gflop, t.gflop / (t.ms * 1e-3), t.gflop / (t.cpu_ms * 1e-3));
 }
 
 int Main(int argc, char** argv) {
