@@ -2,12 +2,14 @@
 // records its backward. Shapes follow core/nn/tensor.h: [rows, cols] with rows = batch entries.
 // Shape errors are programming errors and abort with a message (CADP_CHECK).
 //
-// Broadcasting (Add, Sub, Mul): b is either a's shape, a [1, C] row (applied to every row), an
-// [R, 1] column (applied to every column) or [1, 1].
+// Broadcasting (Add, Sub, Mul, Div, MulConst, MaskedSum, MaskedMean): the second operand is
+// either the first's shape, a [1, C] row (applied to every row), an [R, 1] column (applied to
+// every column) or [1, 1].
 //
 // Example:
 //   auto q = MatMulNT(x, tape.Param(&w));           // x w^T, PyTorch's Linear without bias
 //   auto y = Relu(Add(q, tape.Param(&b)));           // bias [1, out] broadcast over rows
+//   auto z = LinearOp(x, tape.Param(&w), tape.Param(&b), Activation::kRelu);  // the same, fused
 //   auto taken = GatherCols(y, actions);             // [R, 1], the chosen action's value
 //   auto loss = MaskedMean(Square(Sub(taken, target)), mask);
 #ifndef CADP_CORE_NN_OPS_H_
