@@ -58,7 +58,10 @@ function(cadp_test)
   set_target_properties(${T_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest_main GTest::gmock)
   cadp_warnings(${T_NAME})
-  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS};unit")
+  # Escaped separators: set_tests_properties would otherwise keep only the first label.
+  set(labels ${T_LABELS} unit)
+  string(REPLACE ";" "\\;" labels "${labels}")
+  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
 endfunction()
 
 add_subdirectory(core)

@@ -19,3 +19,7 @@ if(CADP_BUILD_TESTS)
   cadp_test(NAME runtime_test SOURCES run_config_test.cc replay_buffer_test.cc LIBS cadp_runtime)
   cadp_test(NAME run_test SOURCES run_test.cc LIBS cadp_runtime)
 endif()
+
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME run_learning_test SOURCES run_learning_test.cc LIBS cadp_runtime LABELS learning)
+endif()
