@@ -1,5 +1,6 @@
 #include "server/environment_pool.h"
 
+#include <atomic>
 #include <thread>
 
 #include "gtest/gtest.h"
@@ -65,18 +66,29 @@ TEST(EnvironmentPoolTest, ConcurrentBatchesOnOverlappingEnvironments) {
   auto created = pool.Create("matrix/climbing", 3, 1, {}, false);
   ASSERT_TRUE(created.ok());
   const auto& ids = created->env_ids;
+  // Each call is atomic, but a Reset and the following Step of one thread are not: the other
+  // thread may finish the shared one-step episode in between, and that Step is then refused
+  // whole (FAILED_PRECONDITION) without changing any environment.
+  std::atomic<int> shared_steps{0};
   auto work = [&](std::vector<std::string> batch) {
     for (int i = 0; i < 500; ++i) {
       ASSERT_TRUE(pool.Reset(batch, {}).ok());
       std::vector<int32_t> actions(batch.size() * 2, 1);
-      ASSERT_TRUE(pool.Step(batch, actions).ok());
+      auto step = pool.Step(batch, actions);
+      if (step.ok()) {
+        ++shared_steps;
+      } else {
+        ASSERT_EQ(step.status().code(), absl::StatusCode::kFailedPrecondition) << step.status();
+      }
     }
   };
   std::thread a(work, std::vector<std::string>{ids[0], ids[1]});
   std::thread b(work, std::vector<std::string>{ids[2], ids[1]});
   a.join();
   b.join();
-  EXPECT_EQ((*pool.List({ids[1]}))[0].counters.episodes, 1000);
+  // ids[1] finished exactly one episode per successful batch step, in either thread.
+  EXPECT_EQ((*pool.List({ids[1]}))[0].counters.episodes, shared_steps.load());
+  EXPECT_GT(shared_steps.load(), 0);
 }
 
 }  // namespace
