@@ -20,6 +20,7 @@ Usage: learner_oracle.py --out FILE
 import argparse
 import copy
 import math
+import os
 import sys
 
 try:
@@ -346,6 +347,8 @@ def main():
             for name, p in module.named_parameters():
                 put(f"{key}.grad.{prefix}.{name}", p.grad)
 
+    # The fixture may run before anything else has made the build's oracle folder.
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
         f.writelines(records)
 
