@@ -83,7 +83,10 @@ def render_episode(frames: Sequence[dict], path: str, fps: int = 4, title: Optio
 def focus_fire_actions(frame: dict, avail_actions, n_agents: int) -> List[int]:
     """The focus-fire script from a recorded frame and the masks: each agent attacks the
     available target with the lowest health + shield (medivacs heal the most damaged ally in
-    range), else moves toward the nearest living enemy (or stops)."""
+    range), the lowest index among equals so that the team shares a target, else moves toward the
+    nearest living enemy (or stops). It approximates the server's script (core/envs/combat/
+    scripted.h) from what a frame carries: without weapon ranges, it has no preference for
+    targets already within reach."""
     import numpy as np
     units = frame["units"]
     allies = units[:n_agents]

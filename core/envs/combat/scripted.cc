@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <optional>
+#include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -45,19 +46,21 @@ int FocusFire(const CombatEnv& env, int agent) {
     return dx * dx + dy * dy <= u.shoot * u.shoot;
   };
   int best = -1;
-  float best_key = 1e30f;
+  std::tuple<bool, float, int> best_key{true, 1e30f, 0};
   for (int a = kFirstTargetAction; a < n_actions; ++a) {
     if (!available(a)) continue;
     const int k = a - kFirstTargetAction;
     const Unit& v = env.units()[u.stats->healer ? k : n_agents + k];
-    // Enemies the weapon reaches without walking first, then the lowest health, then the nearest
-    // (ties are common at first contact).
+    if (u.stats->healer && v.health >= v.health_max) continue;
+    // Enemies the weapon reaches without walking first, then the lowest health, then the lowest
+    // index. The index, shared by every agent, breaks the ties of first contact (all at full
+    // health): with the nearest instead, each agent took its own nearest enemy and the team split
+    // its fire (3m: 0.39 -> 0.57 wins, docs/environments.md).
     const float d = std::hypot(v.x - u.x, v.y - u.y);
     const float reach = (u.stats->healer ? u.stats->heal_range : u.stats->range) + u.stats->radius +
                         v.stats->radius;
-    const float key = (d <= reach ? 0.0f : 1e7f) +
-                      (u.stats->healer ? v.health / v.health_max : v.health + v.shield) * 1e3f + d;
-    if (u.stats->healer && v.health >= v.health_max) continue;
+    const float health = u.stats->healer ? v.health / v.health_max : v.health + v.shield;
+    const std::tuple<bool, float, int> key{d > reach, health, k};
     if (key < best_key) best_key = key, best = a;
   }
   if (best >= 0) return best;

@@ -3,7 +3,8 @@
 //   random      a uniformly random available action per agent (any Environment)
 //   focus-fire  every agent attacks the lowest-health (HP + shield) enemy it can shoot - first
 //               among those its weapon reaches without walking, then among the attackable ones
-//               (the mask), nearest among equals - else moves toward the nearest living enemy;
+//               (the mask), the lowest enemy index among equals, so that the whole team picks
+//               the same one - else moves toward the nearest living enemy;
 //               medivacs heal the most damaged ally likewise, else follow the nearest ally
 //               (combat scenarios only)
 //   stop        every living agent stops (allied units never auto-attack, so this loses)

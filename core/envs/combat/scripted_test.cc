@@ -16,17 +16,51 @@ TEST(ScriptedTest, ParsesPolicyNames) {
   EXPECT_NE(bad.status().message().find("focus-fire"), std::string::npos);
 }
 
-// In 3m the built-in AI usually shoots first (it reacts every game loop, the script every 0.5 s)
-// and its nearest-target rule concentrates fire on the leading marine, so focus fire wins about
-// 40% there (docs/environments.md); where concentrating fire matters more it dominates.
-TEST(ScriptedTest, FocusFireBeatsRandomOn3mAndWins2s3zAndMmm) {
-  auto r3 = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 40, 1);
+// Focus fire means one target for the team: at first contact (every enemy at full health) each
+// agent takes the same enemy, not its own nearest one; a wounded enemy draws every agent.
+TEST(ScriptedTest, FocusFireConcentratesOnOneEnemy) {
+  auto made = MakeEnvironment("combat/3m", EnvironmentOptions(), 1);
+  ASSERT_TRUE(made.ok()) << made.status();
+  auto* env = dynamic_cast<CombatEnv*>(made->get());
+  ASSERT_NE(env, nullptr);
+  env->Reset(1);
+  // Allies in a column at x = 10, enemies at x = 15 in the opposite order, so that each ally's
+  // nearest enemy is a different one; every pair is within weapon reach (5.75 centre to centre).
+  auto u = env->mutable_units();
+  for (int i = 0; i < 3; ++i) {
+    u[i].x = 10, u[i].y = 15.0f + i;
+    u[3 + i].x = 15, u[3 + i].y = 17.0f - i;
+  }
+  Rng rng(1);
+  auto actions = ScriptedActions(*env, "focus-fire", rng);
+  ASSERT_TRUE(actions.ok()) << actions.status();
+  EXPECT_EQ(*actions, (std::vector<int32_t>{kFirstTargetAction, kFirstTargetAction,
+                                            kFirstTargetAction}));
+  u[3 + 2].health = 30;  // enemy 2 is wounded
+  actions = ScriptedActions(*env, "focus-fire", rng);
+  ASSERT_TRUE(actions.ok()) << actions.status();
+  EXPECT_EQ(*actions, (std::vector<int32_t>{kFirstTargetAction + 2, kFirstTargetAction + 2,
+                                            kFirstTargetAction + 2}));
+  // An enemy the weapon reaches now beats a wounded one that needs walking: move enemy 2 to 5.9
+  // from ally 0 (attackable, within shoot range 6, but beyond weapon reach 5.75).
+  u[3 + 2].x = 15.9f, u[3 + 2].y = 15;
+  actions = ScriptedActions(*env, "focus-fire", rng);
+  ASSERT_TRUE(actions.ok()) << actions.status();
+  EXPECT_EQ((*actions)[0], kFirstTargetAction);
+}
+
+// In 3m the built-in AI usually shoots first (it reacts every game loop, the script every 0.5 s,
+// and it retargets at once when its target dies) and its nearest-target rule also concentrates
+// fire, so focus fire wins about half of 3m (docs/environments.md); where concentrating fire
+// matters more it dominates.
+TEST(ScriptedTest, FocusFireWinsHalfOf3mAndMostOf2s3zAndMmm) {
+  auto r3 = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 200, 1);
   ASSERT_TRUE(r3.ok()) << r3.status();
-  EXPECT_GE(r3->win_rate, 0.2) << "mean_return " << r3->mean_return;
-  EXPECT_GT(r3->mean_return, 8.0);
+  EXPECT_GE(r3->win_rate, 0.4) << "mean_return " << r3->mean_return;
+  EXPECT_GT(r3->mean_return, 12.0);
   auto r = PlayScriptedEpisodes("combat/2s3z", EnvironmentOptions(), "focus-fire", 20, 1);
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_GE(r->win_rate, 0.6) << "mean_return " << r->mean_return;
+  EXPECT_GE(r->win_rate, 0.8) << "mean_return " << r->mean_return;
   r = PlayScriptedEpisodes("combat/MMM", EnvironmentOptions(), "focus-fire", 20, 1);
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_GE(r->win_rate, 0.8) << "mean_return " << r->mean_return;
