@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "absl/strings/numbers.h"
@@ -26,6 +27,39 @@ constexpr int64_t kCheckpointFormat = 1;
 // Seeds of the evaluation environments, apart from the training environments' seed + i.
 constexpr uint64_t kTestSeedOffset = 100000;
 constexpr uint64_t kEvaluateSeedOffset = 200000;
+
+constexpr const char* kEventLog = "events.jsonl";
+
+const char* EventKindName(RunEvent::Kind kind) {
+  switch (kind) {
+    case RunEvent::Kind::kProgress: return "progress";
+    case RunEvent::Kind::kEvaluation: return "evaluation";
+    case RunEvent::Kind::kPhaseChange: return "phase_change";
+    case RunEvent::Kind::kCheckpoint: return "checkpoint";
+    case RunEvent::Kind::kFinished: return "finished";
+    case RunEvent::Kind::kFailed: return "failed";
+  }
+  return "progress";
+}
+
+// One line of events.jsonl.
+std::string EventLine(const RunEvent& e) {
+  return Json::Object({{"sequence", e.sequence},
+                       {"t_env", e.t_env},
+                       {"kind", EventKindName(e.kind)},
+                       {"data", e.data}})
+             .Dump() +
+         "\n";
+}
+
+std::optional<RunEvent::Kind> ParseEventKind(const std::string& name) {
+  for (RunEvent::Kind k : {RunEvent::Kind::kProgress, RunEvent::Kind::kEvaluation,
+                           RunEvent::Kind::kPhaseChange, RunEvent::Kind::kCheckpoint,
+                           RunEvent::Kind::kFinished, RunEvent::Kind::kFailed}) {
+    if (name == EventKindName(k)) return k;
+  }
+  return std::nullopt;
+}
 
 absl::Status WriteText(const fs::path& path, const std::string& text) {
   const fs::path tmp = path.string() + ".tmp";
@@ -147,6 +181,7 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Create(std::string run_id, RunConfig c
   RETURN_IF_ERROR(WriteText(fs::path(run->run_dir_) / "config.json",
                             RunConfigToJson(run->config_).Dump(2) + "\n"));
   std::ofstream(fs::path(run->run_dir_) / "metrics.jsonl", std::ios::trunc);
+  std::ofstream(fs::path(run->run_dir_) / kEventLog, std::ios::trunc);
   run->WriteStatus();
   return run;
 }
@@ -212,6 +247,7 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string r
     t_env = run->status_.t_env;
   }
   RETURN_IF_ERROR(run->TruncateMetrics(t_env));
+  run->LoadEvents();
   run->WriteStatus();
   return run;
 }
@@ -852,7 +888,45 @@ void Run::AddEvent(RunEvent::Kind kind, Json data) {
   e.t_env = status_.t_env;
   e.kind = kind;
   e.data = std::move(data);
+  // The log is history and outlives the process (WatchRun from the start after a restart); a
+  // failed write costs only that durability.
+  std::ofstream out(fs::path(run_dir_) / kEventLog, std::ios::app);
+  out << EventLine(e);
+  if (!out) CADP_LOG(WARNING) << "run " << run_id_ << ": cannot append to " << kEventLog;
   events_.push_back(std::move(e));
+}
+
+void Run::LoadEvents() {
+  // Lines in sequence order; a line torn by a crash (the last one) ends the log.
+  std::vector<RunEvent> events;
+  if (auto text = ReadText(fs::path(run_dir_) / kEventLog); text.ok()) {
+    std::istringstream lines(*text);
+    std::string line;
+    while (std::getline(lines, line)) {
+      auto record = Json::Parse(line);
+      if (!record.ok()) break;
+      const std::optional<RunEvent::Kind> kind = ParseEventKind((*record)["kind"].string());
+      if (!kind.has_value() ||
+          static_cast<int64_t>((*record)["sequence"].number()) !=
+              static_cast<int64_t>(events.size())) {
+        break;
+      }
+      RunEvent e;
+      e.sequence = static_cast<int64_t>(events.size());
+      e.t_env = static_cast<int64_t>((*record)["t_env"].number());
+      e.kind = *kind;
+      e.data = (*record)["data"];
+      events.push_back(std::move(e));
+    }
+  }
+  // Rewrite what was read so that a torn tail does not precede the events appended from now on.
+  std::string rewritten;
+  for (const RunEvent& e : events) rewritten += EventLine(e);
+  if (absl::Status st = WriteText(fs::path(run_dir_) / kEventLog, rewritten); !st.ok()) {
+    CADP_LOG(WARNING) << "run " << run_id_ << ": " << st;
+  }
+  absl::MutexLock lock(&mu_);
+  events_ = std::move(events);
 }
 
 void Run::WriteStatus() {

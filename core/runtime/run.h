@@ -137,8 +137,10 @@ class Run {
   std::shared_ptr<const Policy> policy() const;
   // Metrics records with t_env >= since (all kept in memory and in metrics.jsonl).
   std::vector<Json> Metrics(int64_t since_t_env = 0) const;
-  // Events with sequence >= from; waits up to `timeout` for one if none yet. `finished` is set
-  // when the run has reached a final state and no later events will come.
+  // Events with sequence >= from; waits up to `timeout` for one if none yet. The log is kept in
+  // events.jsonl and survives restarts (a run reopened at its checkpoint logs again from there, so
+  // t_env can step back). `finished` is set when the run has reached a final state and no later
+  // events will come.
   std::vector<RunEvent> Events(int64_t from, absl::Duration timeout, bool* finished) const;
   // The sequence number the next event will get (WatchRun "from now").
   int64_t NextEventSequence() const;
@@ -154,7 +156,10 @@ class Run {
   absl::StatusOr<int64_t> WriteCheckpoint();
   absl::Status LoadCheckpoint(const std::string& path);
   void PublishSnapshot();
+  // Appends to the event log, in memory and in events.jsonl.
   void AddEvent(RunEvent::Kind kind, Json data);
+  // Reads events.jsonl back (Open).
+  void LoadEvents();
   void WriteStatus();
   void Finish(RunState state, const std::string& error);
   // Drops metrics records after t_env, in memory and in metrics.jsonl.

@@ -1,6 +1,7 @@
 #include "core/runtime/run.h"
 
 #include <filesystem>
+#include <fstream>
 
 #include "core/runtime/presets.h"
 #include "gtest/gtest.h"
@@ -150,6 +151,42 @@ TEST(RunTest, PauseResumeStopAndManualPhase) {
   EXPECT_TRUE(finished);
   ASSERT_FALSE(events.empty());
   EXPECT_EQ(events.back().kind, RunEvent::Kind::kFinished);
+}
+
+// WatchRun from the start after a server restart: the event log is read back from events.jsonl
+// (a line torn by a crash ends it), and new events continue the sequence.
+TEST(RunTest, EventLogSurvivesReopening) {
+  RunConfig c = SmallConfig(1000000);
+  c.log_interval_t_env = 200;
+  const std::string dir = TempDir("events");
+  std::vector<RunEvent> before;
+  {
+    auto run = Run::Create("e", c, dir, "qmix_cadp");
+    ASSERT_TRUE(run.ok()) << run.status();
+    ASSERT_TRUE((*run)->Start().ok());
+    bool finished = false;
+    while ((*run)->NextEventSequence() < 3) {
+      (*run)->Events((*run)->NextEventSequence(), absl::Seconds(1), &finished);
+    }
+    ASSERT_TRUE((*run)->Stop().ok());
+    before = (*run)->Events(0, absl::ZeroDuration(), &finished);
+    EXPECT_TRUE(finished);
+  }
+  ASSERT_GE(before.size(), 4u);
+  { std::ofstream(fs::path(dir) / "events.jsonl", std::ios::app) << "{\"sequence\": 99, \"t_"; }
+  auto reopened = Run::Open("e", dir);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  bool finished = false;
+  const std::vector<RunEvent> after = (*reopened)->Events(0, absl::ZeroDuration(), &finished);
+  ASSERT_EQ(after.size(), before.size());
+  for (size_t i = 0; i < after.size(); ++i) {
+    EXPECT_EQ(after[i].sequence, static_cast<int64_t>(i));
+    EXPECT_EQ(after[i].kind, before[i].kind) << i;
+    EXPECT_EQ(after[i].t_env, before[i].t_env) << i;
+    EXPECT_EQ(after[i].data.Dump(), before[i].data.Dump()) << i;
+  }
+  EXPECT_EQ(after.back().kind, RunEvent::Kind::kFinished);
+  EXPECT_EQ((*reopened)->NextEventSequence(), static_cast<int64_t>(before.size()));
 }
 
 TEST(RunTest, EvaluateBothModesAndRejectsCentralizedForRnn) {

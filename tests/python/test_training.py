@@ -261,6 +261,13 @@ def test_sigkill_mid_run_then_restart_continues_from_the_checkpoint(tmp_path):
             while run.info()["t_env"] < restored_at + 500:
                 time.sleep(0.05)
             assert run.stop()["state"] == "STOPPED"
+            # WatchRun from the start replays the first server's events too (events.jsonl).
+            events = list(run.watch(from_start=True, timeout=60))
+            assert [e["sequence"] for e in events] == list(range(len(events)))
+            saved = [e["checkpoint_t_env"] for e in events if e["kind"] == "checkpoint"]
+            # The first server's checkpoints (up to the one restored), then the second's.
+            assert restored_at in saved and min(saved) < restored_at < max(saved)
+            assert events[-1]["kind"] == "finished"
     finally:
         second.terminate()
 
