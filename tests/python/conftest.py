@@ -9,8 +9,10 @@ import pytest
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 sys.path.insert(0, os.path.join(ROOT, "clients", "python"))
-SERVER = os.path.join(ROOT, "build", "bin", "cadp-server")
-CADPCTL = os.path.join(ROOT, "build", "bin", "cadpctl")
+# CADP_BIN_DIR=build-asan/bin runs the suite against another build (a sanitizer build, say).
+BIN_DIR = os.environ.get("CADP_BIN_DIR", os.path.join(ROOT, "build", "bin"))
+SERVER = os.path.join(BIN_DIR, "cadp-server")
+CADPCTL = os.path.join(BIN_DIR, "cadpctl")
 BUF = os.path.join(ROOT, "tools", "node_modules", ".bin", "buf")
 
 

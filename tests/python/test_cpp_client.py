@@ -2,7 +2,7 @@
 the policy file (docs/export.md) read by numpy, and cadp::DecentralizedPolicy's forward on the
 exported file (cadpctl policy-q, no server) against the server's decentralized Act Q-values.
 
-CADP_BIN_DIR=<build>/bin runs the tests with another build's cadpctl and cadp-server."""
+CADP_BIN_DIR=<build>/bin (conftest) runs the tests with another build's cadpctl and cadp-server."""
 import json
 import os
 import subprocess
@@ -10,14 +10,9 @@ import subprocess
 import numpy as np
 import pytest
 
-import conftest
-from conftest import ROOT
+from conftest import BIN_DIR, CADPCTL
 
-BIN = os.environ.get("CADP_BIN_DIR", os.path.join(ROOT, "build", "bin"))
-if "CADP_BIN_DIR" in os.environ:
-    conftest.SERVER = os.path.join(BIN, "cadp-server")
-CADPCTL = os.path.join(BIN, "cadpctl")
-EXAMPLE = os.path.join(BIN, "example_act_loop")
+EXAMPLE = os.path.join(BIN_DIR, "example_act_loop")
 
 SCENARIO = "combat/3m"
 TINY = ["--t_max=1500", "--set", "learner.batch_size=4", "--set", "agent.hidden_dim=16",
