@@ -1,9 +1,11 @@
 // Unary handler plumbing shared by the services: refuse calls while the server drains, run the
-// body, and finish the call with its absl::Status through ToGrpcStatus (design section 5).
+// body, and finish the call with its absl::Status through ToGrpcStatus (design section 5). A body
+// that runs out of memory finishes its call with RESOURCE_EXHAUSTED instead of ending the server.
 #ifndef CADP_SERVER_HANDLER_H_
 #define CADP_SERVER_HANDLER_H_
 
 #include <atomic>
+#include <new>
 #include <thread>
 #include <utility>
 
@@ -13,6 +15,15 @@
 
 namespace cadp {
 
+template <typename Body>
+grpc::Status RunBody(Body& body) {
+  try {
+    return ToGrpcStatus(body());
+  } catch (const std::bad_alloc&) {
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "the server ran out of memory");
+  }
+}
+
 // Runs `body` (returning absl::Status) inline on the gRPC callback thread: for short work.
 template <typename Body>
 grpc::ServerUnaryReactor* Handle(grpc::CallbackServerContext* ctx,
@@ -21,7 +32,7 @@ grpc::ServerUnaryReactor* Handle(grpc::CallbackServerContext* ctx,
   if (draining->load()) {
     reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
   } else {
-    reactor->Finish(ToGrpcStatus(body()));
+    reactor->Finish(RunBody(body));
   }
   return reactor;
 }
@@ -38,7 +49,7 @@ grpc::ServerUnaryReactor* HandleAsync(grpc::CallbackServerContext* ctx,
     return reactor;
   }
   std::thread([reactor, body = std::move(body)]() mutable {
-    reactor->Finish(ToGrpcStatus(body()));
+    reactor->Finish(RunBody(body));
   }).detach();
   return reactor;
 }

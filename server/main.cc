@@ -27,6 +27,9 @@ ABSL_FLAG(int, max_environments, 1024,
 ABSL_FLAG(int, max_message_bytes, 64 << 20, "Largest request or response in bytes.");
 ABSL_FLAG(std::string, log_level, "info", "debug, info, warning or error.");
 ABSL_FLAG(int, max_runs, 4, "Most training runs running at once (RESOURCE_EXHAUSTED beyond).");
+ABSL_FLAG(int64_t, max_run_memory_mb, 0,
+          "Most memory one training run may need, estimated at CreateRun (RESOURCE_EXHAUSTED "
+          "beyond); 0: three quarters of this machine's memory.");
 ABSL_FLAG(double, session_ttl_s, 600, "Seconds after which an idle PolicyService session expires.");
 ABSL_FLAG(
     double, shutdown_grace_s, 5.0,
@@ -57,6 +60,7 @@ int main(int argc, char** argv) {
   options.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
   options.shutdown_grace = absl::Seconds(absl::GetFlag(FLAGS_shutdown_grace_s));
   options.max_runs = absl::GetFlag(FLAGS_max_runs);
+  options.max_run_memory_mb = absl::GetFlag(FLAGS_max_run_memory_mb);
   options.session_ttl = absl::Seconds(absl::GetFlag(FLAGS_session_ttl_s));
   auto server = cadp::CadpServer::Start(options);
   if (!server.ok()) {

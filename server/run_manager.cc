@@ -14,8 +14,10 @@
 namespace cadp {
 namespace fs = std::filesystem;
 
-RunManager::RunManager(std::string data_dir, int max_runs)
-    : data_dir_(std::move(data_dir)), max_runs_(max_runs) {}
+RunManager::RunManager(std::string data_dir, int max_runs, int64_t max_run_memory_bytes)
+    : data_dir_(std::move(data_dir)),
+      max_runs_(max_runs),
+      max_run_memory_bytes_(max_run_memory_bytes) {}
 
 RunManager::~RunManager() { PauseAll(); }
 
@@ -84,10 +86,14 @@ absl::StatusOr<std::shared_ptr<Run>> RunManager::Create(
     if (start) RETURN_IF_ERROR(CheckCapacity());
     id = absl::StrCat("run-", next_id_++);
   }
-  ASSIGN_OR_RETURN(auto created,
-                   Run::Create(id, config, (fs::path(data_dir_) / "runs" / id).string(),
-                               preset.empty() ? "qmix_cadp" : preset));
-  std::shared_ptr<Run> run(std::move(created));
+  auto created = Run::Create(id, config, (fs::path(data_dir_) / "runs" / id).string(),
+                             preset.empty() ? "qmix_cadp" : preset, max_run_memory_bytes_);
+  if (absl::IsResourceExhausted(created.status())) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(created.status().message(), " (the server's --max_run_memory_mb)"));
+  }
+  if (!created.ok()) return created.status();
+  std::shared_ptr<Run> run(*std::move(created));
   absl::MutexLock lock(&mu_);
   runs_.emplace(id, run);
   order_.push_back(id);

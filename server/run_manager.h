@@ -23,7 +23,8 @@ namespace cadp {
 
 class RunManager {
  public:
-  RunManager(std::string data_dir, int max_runs);
+  // max_run_memory_bytes: Run::Create's admission limit (0: none).
+  RunManager(std::string data_dir, int max_runs, int64_t max_run_memory_bytes);
   ~RunManager();
   RunManager(const RunManager&) = delete;
   RunManager& operator=(const RunManager&) = delete;
@@ -52,6 +53,7 @@ class RunManager {
 
   const std::string data_dir_;
   const int max_runs_;
+  const int64_t max_run_memory_bytes_;
   mutable absl::Mutex mu_;
   std::map<std::string, std::shared_ptr<Run>> runs_ ABSL_GUARDED_BY(mu_);
   std::vector<std::string> order_ ABSL_GUARDED_BY(mu_);

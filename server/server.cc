@@ -53,7 +53,12 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   server->options_ = options;
   server->pool_ = std::make_unique<EnvironmentPool>(options.max_environments);
   if (options.max_runs < 1) return absl::InvalidArgumentError("--max_runs must be at least 1");
-  server->runs_ = std::make_unique<RunManager>(options.data_dir, options.max_runs);
+  if (options.max_run_memory_mb < 0) {
+    return absl::InvalidArgumentError("--max_run_memory_mb must not be negative");
+  }
+  server->runs_ = std::make_unique<RunManager>(
+      options.data_dir, options.max_runs,
+      options.max_run_memory_mb > 0 ? options.max_run_memory_mb << 20 : DefaultRunMemoryLimit());
   server->runs_->LoadExisting();
   server->services_ = std::make_unique<Services>(server->pool_.get(), server->runs_.get(),
                                                  &server->draining_, options.session_ttl);

@@ -37,6 +37,8 @@ struct ServerOptions {
   absl::Duration shutdown_grace = absl::Seconds(5);
   // Most training runs RUNNING at once.
   int max_runs = 4;
+  // Most memory one run may need (EstimateRunMemory at CreateRun); 0: 3/4 of the machine's.
+  int64_t max_run_memory_mb = 0;
   // Client sessions of PolicyService.Act idle this long expire.
   absl::Duration session_ttl = absl::Minutes(10);
 };

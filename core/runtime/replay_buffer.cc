@@ -27,6 +27,16 @@ ReplayBuffer::ReplayBuffer(int capacity, const EnvironmentSpec& spec)
   order_.resize(c);
 }
 
+int64_t ReplayBuffer::Bytes(int capacity, const EnvironmentSpec& spec) {
+  // Mirrors the constructor's vectors, per episode.
+  const int64_t slots = spec.episode_limit + 1, steps = spec.episode_limit, n = spec.n_agents;
+  const int64_t per_episode =
+      sizeof(float) * (slots * n * spec.obs_size + slots * spec.state_size + steps) +
+      sizeof(uint8_t) * (slots * n * spec.n_actions + 2 * steps) +
+      sizeof(int32_t) * (steps * n + 1) + sizeof(int);
+  return capacity * per_episode;
+}
+
 EpisodeBatch ReplayBuffer::NewEpisode() const {
   EpisodeBatch e;
   e.batch_size = 1;
@@ -35,6 +45,18 @@ EpisodeBatch ReplayBuffer::NewEpisode() const {
   e.obs_size = obs_size_;
   e.state_size = state_size_;
   e.n_actions = n_actions_;
+  e.Resize();
+  return e;
+}
+
+EpisodeBatch ReplayBuffer::NewEpisode(const EnvironmentSpec& spec) {
+  EpisodeBatch e;
+  e.batch_size = 1;
+  e.max_t = spec.episode_limit;
+  e.n_agents = spec.n_agents;
+  e.obs_size = spec.obs_size;
+  e.state_size = spec.state_size;
+  e.n_actions = spec.n_actions;
   e.Resize();
   return e;
 }

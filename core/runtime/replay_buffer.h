@@ -31,11 +31,15 @@ namespace cadp {
 class ReplayBuffer {
  public:
   ReplayBuffer(int capacity, const EnvironmentSpec& spec);
+  // The bytes such a buffer holds (what the constructor allocates).
+  static int64_t Bytes(int capacity, const EnvironmentSpec& spec);
   ReplayBuffer(const ReplayBuffer&) = delete;
   ReplayBuffer& operator=(const ReplayBuffer&) = delete;
 
-  // A zeroed one-episode record (batch_size 1, max_t = episode_limit) for the runner to fill.
+  // A zeroed one-episode record (batch_size 1, max_t = episode_limit) for the runner to fill;
+  // the static form needs no buffer.
   EpisodeBatch NewEpisode() const;
+  static EpisodeBatch NewEpisode(const EnvironmentSpec& spec);
 
   // Copies the first `length` transitions (and slot `length`, the final observation) of a
   // one-episode record into the ring, replacing the oldest episode when full.

@@ -3,11 +3,15 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <new>
 #include <optional>
 #include <sstream>
 
+#include <unistd.h>
+
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
 #include "core/envs/registry.h"
 #include "core/learners/episode_batch.h"
@@ -60,6 +64,44 @@ std::optional<RunEvent::Kind> ParseEventKind(const std::string& name) {
   }
   return std::nullopt;
 }
+
+}  // namespace
+
+int64_t RunMemory::total() const { return replay_bytes + batch_bytes + parameter_bytes; }
+
+RunMemory EstimateRunMemory(const RunConfig& c, const EnvironmentSpec& spec) {
+  RunMemory m;
+  m.replay_bytes = ReplayBuffer::Bytes(c.learner.buffer_size, spec);
+  // The learner's tape over a sampled batch, for the online and the target networks: per (episode,
+  // step, agent) row the GRU (about 12 hidden-sized values with its gates), the advice (per head
+  // q, k, v and the scores) and the inputs; per (episode, step) the mixer's hypernetwork outputs.
+  const double rows = static_cast<double>(c.learner.batch_size) * (spec.episode_limit + 1);
+  const double h = c.agent.hidden_dim, e = c.agent.attention_embed_dim,
+               heads = c.agent.attention_heads, n = spec.n_agents;
+  const double per_agent = 12 * h + heads * (3 * e + n) + 2 * (spec.obs_size + spec.n_actions + n);
+  const double mixer_embed = std::max(c.mixer.embed_dim, c.mixer.qplex_attention_embed);
+  const double per_step = (n + 3) * mixer_embed * (c.mixer.hypernet_layers == 2 ? 2 : 1) +
+                          c.mixer.qplex_num_kernel * n * 4 + spec.state_size;
+  m.batch_bytes = static_cast<int64_t>(2 * rows * (n * per_agent + per_step) * sizeof(float));
+  // Weights, gradients, two Adam moments, the target copy and the acting snapshot: six copies.
+  const double in = spec.obs_size + spec.n_actions + n;
+  const double agent_params = in * h + 3 * 2 * h * h + h * (spec.n_actions + 1) +
+                              heads * 3 * h * e + heads * e * h;
+  const double hyper = c.mixer.hypernet_layers == 2 ? c.mixer.hypernet_embed : 1.0;
+  const double mixer_params = spec.state_size * hyper * (n + 3) * mixer_embed +
+                              c.mixer.qplex_num_kernel * spec.state_size *
+                                  c.mixer.qplex_adv_hypernet_embed * 3;
+  m.parameter_bytes = static_cast<int64_t>(6 * (agent_params + mixer_params) * sizeof(float));
+  return m;
+}
+
+int64_t DefaultRunMemoryLimit() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGE_SIZE);
+  if (pages <= 0 || page <= 0) return 0;
+  return static_cast<int64_t>(pages) * page / 4 * 3;
+}
+
+namespace {
 
 absl::Status WriteText(const fs::path& path, const std::string& text) {
   const fs::path tmp = path.string() + ".tmp";
@@ -163,7 +205,8 @@ Run::~Run() {
 }
 
 absl::StatusOr<std::unique_ptr<Run>> Run::Create(std::string run_id, RunConfig config,
-                                                 std::string run_dir, std::string preset) {
+                                                 std::string run_dir, std::string preset,
+                                                 int64_t max_memory_bytes) {
   RETURN_IF_ERROR(ValidateRunConfig(config));
   std::error_code ec;
   if (fs::exists(fs::path(run_dir) / "config.json")) {
@@ -173,7 +216,10 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Create(std::string run_id, RunConfig c
   if (ec) return absl::InternalError(absl::StrCat("cannot create ", run_dir, ": ", ec.message()));
   std::unique_ptr<Run> run(
       new Run(std::move(run_id), std::move(config), std::move(run_dir), std::move(preset)));
-  RETURN_IF_ERROR(run->Init());
+  if (absl::Status st = run->Init(max_memory_bytes); !st.ok()) {
+    fs::remove_all(run->run_dir_, ec);  // nothing of a run that never was
+    return st;
+  }
   {
     absl::MutexLock lock(&run->mu_);
     run->status_.created_at = NowRfc3339();
@@ -186,19 +232,33 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Create(std::string run_id, RunConfig c
   return run;
 }
 
-absl::Status Run::Init() {
+absl::Status Run::Init(int64_t max_memory_bytes) {
   const int k = config_.runner.parallel_envs;
   ASSIGN_OR_RETURN(auto envs, MakeEnvs(config_, k, config_.seed));
   spec_ = envs[0]->spec();
+  if (max_memory_bytes > 0) {
+    const RunMemory m = EstimateRunMemory(config_, spec_);
+    if (m.total() > max_memory_bytes) {
+      constexpr double kMiB = 1 << 20;
+      return absl::ResourceExhaustedError(absl::StrFormat(
+          "the run would need about %.0f MiB (replay buffer %.0f, learner batch %.0f, parameters "
+          "%.0f), over the limit of %.0f MiB; lower learner.buffer_size, learner.batch_size, the "
+          "network sizes or env_options.episode_limit",
+          m.total() / kMiB, m.replay_bytes / kMiB, m.batch_bytes / kMiB, m.parameter_bytes / kMiB,
+          max_memory_bytes / kMiB));
+    }
+  }
   const int k_test = std::max(1, std::min(k, config_.evaluation.test_episodes));
   ASSIGN_OR_RETURN(auto test_envs, MakeEnvs(config_, k_test, config_.seed + kTestSeedOffset));
   runner_ = std::make_unique<EpisodeRunner>(std::move(envs));
   test_runner_ = std::make_unique<EpisodeRunner>(std::move(test_envs));
   ASSIGN_OR_RETURN(learner_, QLearner::Create(config_.agent, config_.mixer, config_.learner,
                                               config_.pruning, spec_, config_.seed));
-  buffer_ = std::make_unique<ReplayBuffer>(config_.learner.buffer_size, spec_);
+  // The replay buffer, the bulk of a run's memory, exists only while the run can train
+  // (EnsureBuffer); a finished run, or one opened from disk in a final state, holds none.
+  buffer_.reset();
   records_.clear();
-  for (int i = 0; i < k; ++i) records_.push_back(buffer_->NewEpisode());
+  for (int i = 0; i < k; ++i) records_.push_back(ReplayBuffer::NewEpisode(spec_));
   batch_ = std::make_unique<EpisodeBatch>();
   const Rng root(config_.seed);
   sample_rng_ = root.Fork(1);
@@ -226,15 +286,19 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string r
   }
   std::unique_ptr<Run> run(
       new Run(std::move(run_id), config, std::move(run_dir), status_json["preset"].string()));
-  RETURN_IF_ERROR(run->Init());
+  RETURN_IF_ERROR(run->Init(/*max_memory_bytes=*/0));  // it was admitted when created
   RunState state = RunState::kCreated;
   if (!status_json["state"].is_null()) {
     ASSIGN_OR_RETURN(state, ParseRunState(status_json["state"].string()));
   }
   const std::vector<int64_t> steps = run->CheckpointSteps();
   if (!steps.empty()) {
+    // A finished run needs no replay buffer to evaluate, act or export (RestoreRun loads one).
+    const bool final_state = state == RunState::kCompleted || state == RunState::kStopped ||
+                             state == RunState::kFailed;
     RETURN_IF_ERROR(run->LoadCheckpoint(
-        (fs::path(run->run_dir_) / "checkpoints" / absl::StrCat(steps.back(), ".ckpt")).string()));
+        (fs::path(run->run_dir_) / "checkpoints" / absl::StrCat(steps.back(), ".ckpt")).string(),
+        /*load_replay=*/!final_state));
   }
   // A run that was running when the server went away continues from its latest checkpoint.
   if (state == RunState::kRunning) state = steps.empty() ? RunState::kCreated : RunState::kPaused;
@@ -343,6 +407,8 @@ absl::Status Run::Stop() {
     }
   }
   Finish(RunState::kStopped, "");
+  absl::MutexLock exclusive(&exclusive_);
+  buffer_.reset();
   return absl::OkStatus();
 }
 
@@ -402,7 +468,16 @@ void Run::Work() {
       final_state = stop ? RunState::kStopped : (pause ? RunState::kPaused : RunState::kCompleted);
       break;
     }
-    if (absl::Status st = Iterate(); !st.ok()) {
+    absl::Status st;
+    try {
+      st = Iterate();
+    } catch (const std::bad_alloc&) {
+      // The admission estimate is not exact (and other runs share the machine): fail this run,
+      // keep the server and its checkpoints.
+      st = absl::ResourceExhaustedError("out of memory during training");
+    }
+    if (absl::IsCancelled(st)) continue;  // a stop cut the iteration short: stop at the top
+    if (!st.ok()) {
       final_state = RunState::kFailed;
       error = std::string(st.message());
       CADP_LOG(ERROR) << "run " << run_id_ << " failed: " << st;
@@ -421,6 +496,7 @@ void Run::Work() {
     }
     WriteStatus();
   } else {
+    buffer_.reset();  // the final checkpoint is written; acting needs only the weights
     Finish(final_state, error);
     absl::MutexLock lock(&mu_);
     worker_active_ = false;
@@ -428,6 +504,7 @@ void Run::Work() {
 }
 
 absl::Status Run::Iterate() {
+  RETURN_IF_ERROR(EnsureBuffer());
   const bool cadp = IsCadp(config_);
   int64_t t_env, episode;
   Phase phase;
@@ -528,6 +605,12 @@ absl::Status Run::EvaluateAndLog(bool evaluate, bool force_log) {
       int done = 0, wins = 0;
       double returns = 0, lengths = 0;
       while (done < config_.evaluation.test_episodes) {
+        {
+          // A long evaluation must not hold up StopRun (nothing continues a stopped run; a pause
+          // waits, so that the continuation stays exact).
+          absl::MutexLock lock(&mu_);
+          if (stop_requested_) return absl::CancelledError("the run is stopping");
+        }
         ASSIGN_OR_RETURN(auto eps, test_runner_->Run(*policy, mode, 0.0, test_rng_, nullptr));
         for (const EpisodeSummary& e : eps) {
           if (done == config_.evaluation.test_episodes) break;
@@ -660,8 +743,10 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
   for (int i = 0; i < test_runner_->size(); ++i) {
     PutRng(&a, absl::StrCat("rng.test_env.", i), test_runner_->env(i).random_state());
   }
-  a.PutInt("replay.included", config_.checkpoint.include_replay ? 1 : 0);
-  if (config_.checkpoint.include_replay) buffer_->Save("replay", &a);
+  // A finished run has released its buffer: its later checkpoints carry none.
+  const bool replay = config_.checkpoint.include_replay && buffer_ != nullptr;
+  a.PutInt("replay.included", replay ? 1 : 0);
+  if (replay) buffer_->Save("replay", &a);
   const fs::path dir = fs::path(run_dir_) / "checkpoints";
   const std::string path = (dir / absl::StrCat(t_env, ".ckpt")).string();
   RETURN_IF_ERROR(a.WriteFile(path));
@@ -681,7 +766,19 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
   return t_env;
 }
 
-absl::Status Run::LoadCheckpoint(const std::string& path) {
+absl::Status Run::EnsureBuffer() {
+  if (buffer_ != nullptr) return absl::OkStatus();
+  try {
+    buffer_ = std::make_unique<ReplayBuffer>(config_.learner.buffer_size, spec_);
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "out of memory for the replay buffer (",
+        ReplayBuffer::Bytes(config_.learner.buffer_size, spec_) >> 20, " MiB)"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
   ASSIGN_OR_RETURN(nn::TensorArchive a, nn::TensorArchive::ReadFile(path));
   ASSIGN_OR_RETURN(int64_t format, a.GetInt("format"));
   if (format != kCheckpointFormat) {
@@ -730,9 +827,12 @@ absl::Status Run::LoadCheckpoint(const std::string& path) {
     test_runner_->env(i).set_random_state(s);
   }
   // Without the replay buffer the run refills it and continues statistically (design 6).
-  buffer_ = std::make_unique<ReplayBuffer>(config_.learner.buffer_size, spec_);
+  buffer_.reset();
   ASSIGN_OR_RETURN(int64_t replay, a.GetInt("replay.included"));
-  if (replay != 0) RETURN_IF_ERROR(buffer_->Load("replay", a));
+  if (replay != 0 && load_replay) {
+    RETURN_IF_ERROR(EnsureBuffer());
+    RETURN_IF_ERROR(buffer_->Load("replay", a));
+  }
   last_checkpoint_t_ = t_env;
   {
     absl::MutexLock lock(&mu_);

@@ -81,6 +81,21 @@ struct RunEvent {
               // {t_env, path}; finished: {state}; failed: {error}
 };
 
+// The memory a run will hold, estimated from its config and spec before anything is allocated
+// (the replay buffer exactly, the learner's batch tape and the parameters by their dominant terms),
+// so that a config asking for more than the machine has is refused instead of killing the server.
+struct RunMemory {
+  int64_t replay_bytes = 0;
+  int64_t batch_bytes = 0;
+  int64_t parameter_bytes = 0;
+  int64_t total() const;
+};
+RunMemory EstimateRunMemory(const RunConfig& config, const EnvironmentSpec& spec);
+
+// Three quarters of this machine's physical memory (0 if unknown): Run::Create's default limit.
+// It leaves room for the server and the system, not for a second run of that size.
+int64_t DefaultRunMemoryLimit();
+
 // Result of greedy test episodes in one mode.
 struct EvaluationResult {
   ExecutionMode mode = ExecutionMode::kDecentralized;
@@ -95,8 +110,10 @@ class Run {
  public:
   // A new run in `run_dir` (created; must not hold a run yet). INVALID_ARGUMENT for a bad
   // config, NOT_FOUND for an unknown scenario.
-  static absl::StatusOr<std::unique_ptr<Run>> Create(std::string run_id, RunConfig config,
-                                                     std::string run_dir, std::string preset);
+  // RESOURCE_EXHAUSTED when EstimateRunMemory exceeds max_memory_bytes (0: no limit).
+  static absl::StatusOr<std::unique_ptr<Run>> Create(
+      std::string run_id, RunConfig config, std::string run_dir, std::string preset,
+      int64_t max_memory_bytes = DefaultRunMemoryLimit());
   // The run stored in `run_dir` (config.json, status.json, the latest checkpoint). A run that was
   // RUNNING comes back PAUSED at its latest checkpoint.
   static absl::StatusOr<std::unique_ptr<Run>> Open(std::string run_id, std::string run_dir);
@@ -147,14 +164,18 @@ class Run {
 
  private:
   Run(std::string run_id, RunConfig config, std::string run_dir, std::string preset);
-  absl::Status Init();
+  // Builds environments, learner and buffers; RESOURCE_EXHAUSTED past max_memory_bytes (0: any).
+  absl::Status Init(int64_t max_memory_bytes);
   void Work();
   absl::Status Iterate();
   // Evaluates when asked, and appends a metrics record every log interval (or now, with
   // force_log).
   absl::Status EvaluateAndLog(bool evaluate, bool force_log);
   absl::StatusOr<int64_t> WriteCheckpoint();
-  absl::Status LoadCheckpoint(const std::string& path);
+  // load_replay false skips a stored replay buffer (the run then holds none).
+  absl::Status LoadCheckpoint(const std::string& path, bool load_replay = true);
+  // Allocates the replay buffer if the run holds none (RESOURCE_EXHAUSTED when memory runs out).
+  absl::Status EnsureBuffer();
   void PublishSnapshot();
   // Appends to the event log, in memory and in events.jsonl.
   void AddEvent(RunEvent::Kind kind, Json data);

@@ -42,6 +42,30 @@ TEST(RunConfigTest, BadOverridesNameTheField) {
   EXPECT_NE(st.message().find("learner.gamma"), std::string::npos);
 }
 
+// Sizes have upper bounds, so a typo is an error rather than an allocation of terabytes (it once
+// ended the server with std::bad_alloc).
+TEST(RunConfigTest, SizesHaveUpperBounds) {
+  for (auto [path, value] : {std::pair{"agent.hidden_dim", "100000"},
+                             std::pair{"agent.attention_heads", "65"},
+                             std::pair{"mixer.embed_dim", "5000"},
+                             std::pair{"learner.batch_size", "5000"},
+                             std::pair{"learner.buffer_size", "2000000000"},
+                             std::pair{"evaluation.test_episodes", "1000000"}}) {
+    auto c = PresetConfig("qmix_cadp", "combat/3m");
+    ASSERT_TRUE(c.ok());
+    ASSERT_TRUE(SetRunConfigField(&*c, path, value).ok()) << path;
+    if (std::string(path) == "learner.batch_size") c->learner.buffer_size = 10000;
+    const absl::Status st = ValidateRunConfig(*c);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << path;
+    EXPECT_NE(st.message().find(path), std::string::npos) << st;
+    EXPECT_NE(st.message().find("at most"), std::string::npos) << st;
+  }
+  auto c = PresetConfig("qmix_cadp", "combat/3m");
+  ASSERT_TRUE(c.ok());
+  c->agent.hidden_dim = 4096;  // the bound itself is allowed
+  EXPECT_TRUE(ValidateRunConfig(*c).ok());
+}
+
 TEST(RunConfigTest, JsonRoundTripKeepsEveryField) {
   auto c = PresetConfig("qplex_cadp", "combat/corridor");
   ASSERT_TRUE(c.ok());

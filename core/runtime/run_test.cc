@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "core/envs/registry.h"
 #include "core/runtime/presets.h"
 #include "gtest/gtest.h"
 
@@ -151,6 +152,46 @@ TEST(RunTest, PauseResumeStopAndManualPhase) {
   EXPECT_TRUE(finished);
   ASSERT_FALSE(events.empty());
   EXPECT_EQ(events.back().kind, RunEvent::Kind::kFinished);
+}
+
+// Admission: a run whose buffers would not fit the limit is refused before anything is allocated,
+// and leaves no directory behind; the estimate's replay part is the buffer's exact size.
+TEST(RunTest, MemoryLimitRefusesARunThatWouldNotFit) {
+  RunConfig c = SmallConfig(1000);
+  const std::string dir = TempDir("memory");
+  auto refused = Run::Create("m", c, dir, "qmix_cadp", /*max_memory_bytes=*/1 << 20);
+  ASSERT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted) << refused.status();
+  EXPECT_NE(refused.status().message().find("replay buffer"), std::string::npos);
+  EXPECT_FALSE(fs::exists(dir));
+  auto env = MakeEnvironment("combat/3m", EnvironmentOptions(), 1);
+  ASSERT_TRUE(env.ok()) << env.status();
+  const RunMemory m = EstimateRunMemory(c, (*env)->spec());
+  // 3m: 3 agents, obs 30, state 48, 9 actions, 61 slots; floats, bytes and ints per episode.
+  const int64_t per_episode = 4 * (61 * 3 * 30 + 61 * 48 + 60) + (61 * 3 * 9 + 2 * 60) +
+                              4 * (60 * 3 + 1) + 4;
+  EXPECT_EQ(m.replay_bytes, c.learner.buffer_size * per_episode);
+  EXPECT_GT(m.batch_bytes, 0);
+  EXPECT_GT(m.parameter_bytes, 0);
+  auto admitted = Run::Create("m", c, dir, "qmix_cadp", m.total());
+  EXPECT_TRUE(admitted.ok()) << admitted.status();
+}
+
+// StopRun does not wait for a long evaluation: the test episodes stop between batches, and the
+// cut evaluation is not reported.
+TEST(RunTest, StopCutsALongEvaluationShort) {
+  RunConfig c = SmallConfig(1000000);
+  c.evaluation.test_episodes = 100000;  // minutes of test episodes
+  auto run = Run::Create("long-eval", c, TempDir("long_eval"), "qmix_cadp");
+  ASSERT_TRUE(run.ok()) << run.status();
+  ASSERT_TRUE((*run)->Start().ok());
+  absl::SleepFor(absl::Milliseconds(300));  // the first test comes after the first episode
+  ASSERT_TRUE((*run)->Stop().ok());
+  EXPECT_EQ((*run)->status().state, RunState::kStopped);
+  bool finished = false;
+  for (const RunEvent& e : (*run)->Events(0, absl::ZeroDuration(), &finished)) {
+    EXPECT_NE(e.kind, RunEvent::Kind::kEvaluation) << e.data.Dump();
+  }
+  EXPECT_TRUE(finished);
 }
 
 // WatchRun from the start after a server restart: the event log is read back from events.jsonl

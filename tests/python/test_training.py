@@ -200,6 +200,26 @@ def test_bad_inputs_get_their_codes(trained):
     expect_code(grpc.StatusCode.FAILED_PRECONDITION, rnn.set_phase, "pruning")
 
 
+def test_oversized_runs_are_refused_and_the_server_lives(fresh_server):
+    """Sizes past their bounds are INVALID_ARGUMENT (hidden_dim 100000 once ended the server with
+    std::bad_alloc); a run whose estimated memory exceeds --max_run_memory_mb is
+    RESOURCE_EXHAUSTED, before anything is allocated and without a trace in ListRuns."""
+    s = fresh_server("--max_run_memory_mb=200")
+    with Client(s.address, timeout=30) as c:
+        err = expect_code(grpc.StatusCode.INVALID_ARGUMENT, c.create_run, "iql", "combat/corridor",
+                          overrides={"agent.hidden_dim": 100000})
+        assert "agent.hidden_dim" in err.details and "at most 4096" in err.details
+        # 5m_vs_6m's preset keeps 5000 episodes: about 534 MiB of replay.
+        err = expect_code(grpc.StatusCode.RESOURCE_EXHAUSTED, c.create_run, "qmix_cadp",
+                          "combat/5m_vs_6m")
+        assert "replay buffer" in err.details and "--max_run_memory_mb" in err.details
+        assert c.runs() == []
+        run = c.create_run("qmix_cadp", "combat/5m_vs_6m",
+                           overrides=tiny(t_max=300), start=True)
+        assert run.wait(timeout=120)["state"] == "COMPLETED"
+        assert c.health() == "SERVING"
+
+
 def test_sessions_expire(fresh_server):
     s = fresh_server("--session_ttl_s=0.3")
     with Client(s.address, timeout=30) as c:
