@@ -1,6 +1,7 @@
 #include "core/runtime/run.h"
 
 #include <algorithm>
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <new>
@@ -104,7 +105,10 @@ int64_t DefaultRunMemoryLimit() {
 namespace {
 
 absl::Status WriteText(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
+  // A temporary name of its own per call: two writers of one file must not write into, or rename,
+  // each other's temporary (the file would end up torn).
+  static std::atomic<uint64_t> counter{0};
+  const fs::path tmp = absl::StrCat(path.string(), ".tmp.", ::getpid(), ".", counter++);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
@@ -856,14 +860,15 @@ absl::StatusOr<int64_t> Run::SaveCheckpoint() {
         return !checkpoint_requested_ || !worker_active_;
       };
       mu_.AwaitWithTimeout(absl::Condition(&done), absl::Seconds(120));
-      if (checkpoint_requested_) {
+      if (checkpoint_requested_ && worker_active_) {
         return absl::DeadlineExceededError("the run did not reach an iteration boundary in time");
       }
-      if (checkpoint_result_ >= 0 || !checkpoint_status_.ok()) {
+      if (!checkpoint_requested_ && (checkpoint_result_ >= 0 || !checkpoint_status_.ok())) {
         if (!checkpoint_status_.ok()) return checkpoint_status_;
         return checkpoint_result_;
       }
-      // The worker ended first (pause/stop/complete wrote a checkpoint): fall through.
+      // The worker ended first (a pause, stop or the end of training): write it here.
+      checkpoint_requested_ = false;
     }
   }
   absl::MutexLock exclusive(&exclusive_);
@@ -1030,6 +1035,8 @@ void Run::LoadEvents() {
 }
 
 void Run::WriteStatus() {
+  // One writer at a time, each with a fresh snapshot, so the file ends with the newest status.
+  absl::MutexLock file_lock(&status_file_mu_);
   Json s;
   {
     absl::MutexLock lock(&mu_);

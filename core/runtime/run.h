@@ -228,6 +228,7 @@ class Run {
   int64_t checkpoint_result_ ABSL_GUARDED_BY(mu_) = -1;
   absl::Status checkpoint_status_ ABSL_GUARDED_BY(mu_);
   bool worker_active_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Mutex status_file_mu_;  // serializes WriteStatus
   absl::Mutex exclusive_;  // held by the worker for its whole life, and by idle-time operations
   std::thread worker_;
 };
