@@ -30,6 +30,8 @@ ABSL_FLAG(int, max_runs, 4, "Most training runs running at once (RESOURCE_EXHAUS
 ABSL_FLAG(int64_t, max_run_memory_mb, 0,
           "Most memory one training run may need, estimated at CreateRun (RESOURCE_EXHAUSTED "
           "beyond); 0: three quarters of this machine's memory.");
+ABSL_FLAG(int, max_sessions, 10000,
+          "Most PolicyService sessions open at once (RESOURCE_EXHAUSTED beyond).");
 ABSL_FLAG(double, session_ttl_s, 600, "Seconds after which an idle PolicyService session expires.");
 ABSL_FLAG(
     double, shutdown_grace_s, 5.0,
@@ -62,6 +64,7 @@ int main(int argc, char** argv) {
   options.max_runs = absl::GetFlag(FLAGS_max_runs);
   options.max_run_memory_mb = absl::GetFlag(FLAGS_max_run_memory_mb);
   options.session_ttl = absl::Seconds(absl::GetFlag(FLAGS_session_ttl_s));
+  options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
   auto server = cadp::CadpServer::Start(options);
   if (!server.ok()) {
     std::cerr << "cadp-server: " << server.status().message() << "\n";

@@ -32,34 +32,61 @@ const char* ModeKey(ExecutionMode m) { return m == ExecutionMode::kCentralized ?
 
 }  // namespace
 
-std::shared_ptr<PolicyServiceImpl::ActorState> PolicyServiceImpl::State(const std::string& key,
-                                                                        bool create) {
+absl::StatusOr<std::shared_ptr<PolicyServiceImpl::ActorState>> PolicyServiceImpl::State(
+    const std::string& key, bool create, const std::string& run_id, const std::string& env_id) {
   absl::MutexLock lock(&mu_);
   auto it = states_.find(key);
   if (it != states_.end()) return it->second;
   if (!create) return nullptr;
+  if (env_id.empty()) {
+    int sessions = 0;
+    for (const auto& [k, st] : states_) sessions += st->env_id.empty() ? 1 : 0;
+    if (sessions >= max_sessions_) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          sessions, " sessions are open, the server's limit (--max_sessions=", max_sessions_,
+          "); close some with CloseSession, or let idle ones expire (--session_ttl_s)"));
+    }
+  }
   auto state = std::make_shared<ActorState>();
+  state->run_id = run_id;
+  state->env_id = env_id;
   states_.emplace(key, state);
   return state;
 }
 
-void PolicyServiceImpl::ExpireSessions() {
+void PolicyServiceImpl::Sweep() {
   const absl::Time now = absl::Now();
-  absl::MutexLock lock(&mu_);
-  for (auto it = states_.begin(); it != states_.end();) {
-    bool expired = false;
-    if (it->second->mu.TryLock()) {
-      expired = it->second->session && now - it->second->last_used > session_ttl_;
-      it->second->mu.Unlock();
+  std::vector<std::pair<std::string, std::shared_ptr<ActorState>>> candidates;
+  {
+    absl::MutexLock lock(&mu_);
+    // Expired sessions on every call (their TTL is a promise); the rest at most once a second.
+    const bool full = now - last_sweep_ >= absl::Seconds(1);
+    if (full) last_sweep_ = now;
+    for (auto it = states_.begin(); it != states_.end();) {
+      bool expired = false;
+      if (it->second->mu.TryLock()) {
+        expired = it->second->session && now - it->second->last_used > session_ttl_;
+        it->second->mu.Unlock();
+      }
+      if (!expired && full) candidates.push_back(*it);
+      it = expired ? states_.erase(it) : std::next(it);
     }
-    it = expired ? states_.erase(it) : std::next(it);
   }
+  // Environment and run lookups take their own locks: done outside mu_.
+  std::vector<std::string> gone;
+  for (const auto& [key, st] : candidates) {
+    const bool env_gone = !st->env_id.empty() && !pool_->Find({st->env_id}).ok();
+    if (env_gone || !runs_->Get(st->run_id).ok()) gone.push_back(key);
+  }
+  if (gone.empty()) return;
+  absl::MutexLock lock(&mu_);
+  for (const std::string& key : gone) states_.erase(key);
 }
 
 absl::Status PolicyServiceImpl::DoAct(const v1::ActRequest& request, bool update_state,
                                       v1::ActResponse* response,
                                       std::vector<float>* confidence_out) {
-  ExpireSessions();
+  Sweep();
   ASSIGN_OR_RETURN(auto run, runs_->Get(request.run_id()));
   const RunStatus status = run->status();
   if (status.train_steps == 0) {
@@ -147,8 +174,10 @@ absl::Status PolicyServiceImpl::DoAct(const v1::ActRequest& request, bool update
     keys.push_back(key);
   }
   std::vector<std::shared_ptr<ActorState>> states;
-  for (const std::string& k : keys) {
-    states.push_back(State(k, has_envs || request.reset()));
+  for (size_t i = 0; i < keys.size(); ++i) {
+    ASSIGN_OR_RETURN(auto state, State(keys[i], has_envs || request.reset(), request.run_id(),
+                                       has_envs ? env_ids[i] : std::string()));
+    states.push_back(std::move(state));
     if (states.back() == nullptr) {
       return absl::NotFoundError(absl::StrCat("unknown or expired session '", request.session_id(),
                                               "'; start one with reset=true"));
@@ -262,7 +291,8 @@ grpc::ServerUnaryReactor* PolicyServiceImpl::GetAttention(grpc::CallbackServerCo
       const std::string key =
           absl::StrCat(request->run_id(), "|session|", request->session_id(), "|",
                        request->mode() == v1::EXECUTION_MODE_CENTRALIZED ? "c" : "d");
-      act.set_reset(State(key, false) == nullptr);
+      ASSIGN_OR_RETURN(auto existing, State(key, false));
+      act.set_reset(existing == nullptr);
     }
     v1::ActResponse unused;
     std::vector<float> confidence;

@@ -18,9 +18,9 @@ namespace cadp {
 
 struct CadpServer::Services {
   Services(EnvironmentPool* pool, RunManager* runs, const std::atomic<bool>* draining,
-           absl::Duration session_ttl)
+           absl::Duration session_ttl, int max_sessions)
       : environment(pool, draining),
-        policy(runs, pool, draining, session_ttl),
+        policy(runs, pool, draining, session_ttl, max_sessions),
         training(runs, draining) {}
   EnvironmentServiceImpl environment;
   PolicyServiceImpl policy;
@@ -60,8 +60,12 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
       options.data_dir, options.max_runs,
       options.max_run_memory_mb > 0 ? options.max_run_memory_mb << 20 : DefaultRunMemoryLimit());
   server->runs_->LoadExisting();
-  server->services_ = std::make_unique<Services>(server->pool_.get(), server->runs_.get(),
-                                                 &server->draining_, options.session_ttl);
+  if (options.max_sessions < 1) {
+    return absl::InvalidArgumentError("--max_sessions must be at least 1");
+  }
+  server->services_ =
+      std::make_unique<Services>(server->pool_.get(), server->runs_.get(), &server->draining_,
+                                 options.session_ttl, options.max_sessions);
 
   // Touch the compiled-in health descriptors: that links them into the binary, so reflection can
   // describe grpc.health.v1.Health (the default health service alone cannot; grpc#36665).

@@ -41,6 +41,8 @@ struct ServerOptions {
   int64_t max_run_memory_mb = 0;
   // Client sessions of PolicyService.Act idle this long expire.
   absl::Duration session_ttl = absl::Minutes(10);
+  // Most PolicyService sessions open at once.
+  int max_sessions = 10000;
 };
 
 class CadpServer {

@@ -232,6 +232,21 @@ def test_sessions_expire(fresh_server):
         assert "expired" in err.details
 
 
+def test_sessions_are_limited(fresh_server):
+    s = fresh_server("--max_sessions=2")
+    with Client(s.address, timeout=30) as c:
+        run = c.create_run("vdn_cadp", "combat/3m", overrides=tiny(t_max=800), start=True)
+        run.wait(timeout=120)
+        run.act_session("a", np.zeros((1, 3, 30)), reset=True)
+        run.act_session("b", np.zeros((1, 3, 30)), reset=True)
+        err = expect_code(grpc.StatusCode.RESOURCE_EXHAUSTED, run.act_session, "c",
+                          np.zeros((1, 3, 30)), reset=True)
+        assert "--max_sessions=2" in err.details
+        run.act_session("a", np.zeros((1, 3, 30)))  # open sessions go on
+        run.close_session("a")
+        run.act_session("c", np.zeros((1, 3, 30)), reset=True)
+
+
 def test_two_clients_watch_and_act_on_one_run(trained):
     server, client, _ = trained
     run = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=4000), start=True)
