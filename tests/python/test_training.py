@@ -220,11 +220,17 @@ def test_oversized_runs_are_refused_and_the_server_lives(fresh_server):
         assert c.health() == "SERVING"
 
 
+def trained_vdn_cadp(c):
+    """A short, completed vdn_cadp run on combat/3m (observations [B, 3, 30])."""
+    run = c.create_run("vdn_cadp", "combat/3m", overrides=tiny(t_max=800), start=True)
+    run.wait(timeout=120)
+    return run
+
+
 def test_sessions_expire(fresh_server):
     s = fresh_server("--session_ttl_s=0.3")
     with Client(s.address, timeout=30) as c:
-        run = c.create_run("vdn_cadp", "combat/3m", overrides=tiny(t_max=800), start=True)
-        run.wait(timeout=120)
+        run = trained_vdn_cadp(c)
         run.act_session("s", np.zeros((1, 3, 30)), reset=True)
         run.act_session("s", np.zeros((1, 3, 30)))
         time.sleep(0.6)
@@ -235,8 +241,7 @@ def test_sessions_expire(fresh_server):
 def test_sessions_are_limited(fresh_server):
     s = fresh_server("--max_sessions=2")
     with Client(s.address, timeout=30) as c:
-        run = c.create_run("vdn_cadp", "combat/3m", overrides=tiny(t_max=800), start=True)
-        run.wait(timeout=120)
+        run = trained_vdn_cadp(c)
         run.act_session("a", np.zeros((1, 3, 30)), reset=True)
         run.act_session("b", np.zeros((1, 3, 30)), reset=True)
         err = expect_code(grpc.StatusCode.RESOURCE_EXHAUSTED, run.act_session, "c",
