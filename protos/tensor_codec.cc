@@ -56,13 +56,18 @@ absl::StatusOr<int64_t> CheckShape(const v1::Tensor& tensor,
                                    absl::string_view name) {
   const auto shape_text = [](auto&& s) { return absl::StrCat("[", absl::StrJoin(s, ","), "]"); };
   bool shape_ok = tensor.shape_size() == static_cast<int>(expected_shape.size());
+  // More elements than any message can carry (4 bytes each under the 2 GiB protobuf limit) is a
+  // bad shape too; checking before multiplying keeps the count from overflowing.
+  constexpr int64_t kMaxElements = int64_t{1} << 31;
   int64_t count = 1;
   for (int i = 0; i < tensor.shape_size(); ++i) {
-    if (tensor.shape(i) < 0) shape_ok = false;
-    if (shape_ok && expected_shape[i] >= 0 && tensor.shape(i) != expected_shape[i]) {
+    const int64_t d = tensor.shape(i);
+    if (d < 0 || (d > 0 && count > kMaxElements / d)) {
       shape_ok = false;
+      break;
     }
-    count *= tensor.shape(i);
+    if (shape_ok && expected_shape[i] >= 0 && d != expected_shape[i]) shape_ok = false;
+    count *= d;
   }
   if (!shape_ok) {
     std::vector<std::string> expected;

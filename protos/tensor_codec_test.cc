@@ -44,5 +44,21 @@ TEST(TensorCodecTest, RejectsWrongShapeDtypeAndSize) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// Shapes whose element count would overflow (UBSan found the multiplication) are bad shapes, for a
+// fixed and for a free dimension alike.
+TEST(TensorCodecTest, RejectsShapesTooLargeToCount) {
+  v1::Tensor t;
+  t.set_dtype(v1::DTYPE_FLOAT32);
+  for (int64_t d : {int64_t{1} << 31, int64_t{1} << 40}) t.add_shape(d);
+  EXPECT_EQ(DecodeFloatTensor(t, {-1, -1}, "x").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  v1::Tensor huge_batch;
+  huge_batch.set_dtype(v1::DTYPE_FLOAT32);
+  for (int64_t d : {int64_t{1} << 62, int64_t{3}, int64_t{30}}) huge_batch.add_shape(d);
+  auto decoded = DecodeFloatTensor(huge_batch, {-1, 3, 30}, "observations");
+  EXPECT_EQ(decoded.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(decoded.status().message().find("expected shape [*,3,30]"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace cadp
