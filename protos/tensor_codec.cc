@@ -105,7 +105,7 @@ absl::StatusOr<std::vector<float>> DecodeFloatTensor(const v1::Tensor& tensor,
                                                      tensor.data().size()));
     }
     out.resize(count);
-    std::memcpy(out.data(), tensor.data().data(), tensor.data().size());
+    if (count > 0) std::memcpy(out.data(), tensor.data().data(), tensor.data().size());
   }
   return out;
 }

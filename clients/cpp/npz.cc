@@ -201,7 +201,7 @@ absl::StatusOr<NpyArray> DecodeNpy(const std::string& bytes, const std::string& 
   const char* p = bytes.data() + data_at;
   if (type == "<f4") {
     a.floats.resize(n);
-    std::memcpy(a.floats.data(), p, n * 4);
+    if (n > 0) std::memcpy(a.floats.data(), p, n * 4);
   } else if (type == "<f8") {
     a.floats.resize(n);
     for (size_t k = 0; k < n; ++k) {
@@ -213,7 +213,7 @@ absl::StatusOr<NpyArray> DecodeNpy(const std::string& bytes, const std::string& 
     a.bytes.assign(p, p + n);
   } else if (type == "<i8") {
     a.ints.resize(n);
-    std::memcpy(a.ints.data(), p, n * 8);
+    if (n > 0) std::memcpy(a.ints.data(), p, n * 8);
   } else {
     a.ints.resize(n);
     for (size_t k = 0; k < n; ++k) {
