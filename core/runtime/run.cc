@@ -205,6 +205,7 @@ Run::~Run() {
     absl::MutexLock lock(&mu_);
     if (worker_active_) pause_requested_ = true;
   }
+  absl::MutexLock lifecycle(&lifecycle_mu_);
   if (worker_.joinable()) worker_.join();
 }
 
@@ -341,6 +342,7 @@ absl::Status Run::TruncateMetrics(int64_t t_env) {
 }
 
 absl::Status Run::Start() {
+  absl::MutexLock lifecycle(&lifecycle_mu_);
   {
     absl::MutexLock lock(&mu_);
     if (status_.state != RunState::kCreated) {
@@ -357,6 +359,7 @@ absl::Status Run::Start() {
 }
 
 absl::Status Run::Resume() {
+  absl::MutexLock lifecycle(&lifecycle_mu_);
   {
     absl::MutexLock lock(&mu_);
     if (status_.state != RunState::kPaused) {
@@ -876,6 +879,8 @@ absl::StatusOr<int64_t> Run::SaveCheckpoint() {
 }
 
 absl::Status Run::Restore(int64_t t_env) {
+  // Held throughout: a concurrent Resume must not start a worker in the middle of the restore.
+  absl::MutexLock lifecycle(&lifecycle_mu_);
   {
     absl::MutexLock lock(&mu_);
     if (status_.state == RunState::kRunning) {

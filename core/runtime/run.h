@@ -229,8 +229,11 @@ class Run {
   absl::Status checkpoint_status_ ABSL_GUARDED_BY(mu_);
   bool worker_active_ ABSL_GUARDED_BY(mu_) = false;
   absl::Mutex status_file_mu_;  // serializes WriteStatus
+  // Serializes what starts or joins the worker thread (Start, Resume, Restore, the destructor):
+  // joining one std::thread from two callers is undefined (it hung the server under fuzzing).
+  absl::Mutex lifecycle_mu_;
   absl::Mutex exclusive_;  // held by the worker for its whole life, and by idle-time operations
-  std::thread worker_;
+  std::thread worker_ ABSL_GUARDED_BY(lifecycle_mu_);
 };
 
 }  // namespace cadp

@@ -2,8 +2,10 @@
 shapes, dtypes, sizes, ids and values, extreme run configs) from four threads at once. Every
 answer must be OK or a deliberate error code; the server must stay up, and its run files must stay
 whole (status.json parses, events.jsonl is a contiguous sequence). This is how a torn status.json
-(two writers of one temporary file), a SaveCheckpoint DEADLINE_EXCEEDED after a pause, and
-std::bad_alloc ending the server on agent.hidden_dim 100000 were found."""
+(two writers of one temporary file), a SaveCheckpoint DEADLINE_EXCEEDED after a pause,
+std::bad_alloc ending the server on agent.hidden_dim 100000, a hang (concurrent RestoreRun calls
+joining one thread) and, under the sanitizer build (CADP_BIN_DIR=build-asan/bin), a signed
+overflow counting a tensor's elements were found."""
 import json
 import os
 import random
@@ -11,6 +13,7 @@ import struct
 import threading
 
 import grpc
+import pytest
 
 from cadp_client import _proto as pb
 from conftest import ServerProcess
@@ -173,11 +176,13 @@ class Fuzzer:
                 return
 
 
-def test_fuzzed_requests_get_deliberate_answers_and_files_stay_whole(tmp_path):
+# Seed 6 hung the server (two RestoreRun calls joined one worker thread) before the fix.
+@pytest.mark.parametrize("seed", [6, 7, 8])
+def test_fuzzed_requests_get_deliberate_answers_and_files_stay_whole(tmp_path, seed):
     data = tmp_path / "data"
     server = ServerProcess(data)
     try:
-        fuzzer = Fuzzer(server.address, seed=7)
+        fuzzer = Fuzzer(server.address, seed=seed)
         fuzzer.setup()
         threads = [threading.Thread(target=fuzzer.work, args=(400,)) for _ in range(4)]
         for t in threads:
