@@ -37,18 +37,6 @@ int64_t ReplayBuffer::Bytes(int capacity, const EnvironmentSpec& spec) {
   return capacity * per_episode;
 }
 
-EpisodeBatch ReplayBuffer::NewEpisode() const {
-  EpisodeBatch e;
-  e.batch_size = 1;
-  e.max_t = slots_ - 1;
-  e.n_agents = n_;
-  e.obs_size = obs_size_;
-  e.state_size = state_size_;
-  e.n_actions = n_actions_;
-  e.Resize();
-  return e;
-}
-
 EpisodeBatch ReplayBuffer::NewEpisode(const EnvironmentSpec& spec) {
   EpisodeBatch e;
   e.batch_size = 1;

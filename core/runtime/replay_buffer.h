@@ -10,7 +10,7 @@
 //
 // Example:
 //   ReplayBuffer buffer(5000, spec);
-//   EpisodeBatch episode = buffer.NewEpisode();   // one-episode staging record
+//   EpisodeBatch episode = ReplayBuffer::NewEpisode(spec);   // one-episode staging record
 //   ... the runner fills episode, then:
 //   buffer.Insert(episode, length);
 //   if (buffer.CanSample(32)) buffer.Sample(32, rng, &batch);
@@ -36,9 +36,8 @@ class ReplayBuffer {
   ReplayBuffer(const ReplayBuffer&) = delete;
   ReplayBuffer& operator=(const ReplayBuffer&) = delete;
 
-  // A zeroed one-episode record (batch_size 1, max_t = episode_limit) for the runner to fill;
-  // the static form needs no buffer.
-  EpisodeBatch NewEpisode() const;
+  // A zeroed one-episode record (batch_size 1, max_t = episode_limit) for the runner to fill, in
+  // the layout Insert takes.
   static EpisodeBatch NewEpisode(const EnvironmentSpec& spec);
 
   // Copies the first `length` transitions (and slot `length`, the final observation) of a

@@ -19,8 +19,8 @@ EnvironmentSpec SmallSpec() {
 }
 
 // An episode whose every entry encodes (id, slot) so copies can be traced.
-EpisodeBatch MakeEpisode(const ReplayBuffer& buffer, int id, int length) {
-  EpisodeBatch e = buffer.NewEpisode();
+EpisodeBatch MakeEpisode(int id, int length) {
+  EpisodeBatch e = ReplayBuffer::NewEpisode(SmallSpec());
   for (int t = 0; t <= length; ++t) {
     for (int j = 0; j < 4; ++j) e.obs[t * 4 + j] = id * 100 + t;
     for (int j = 0; j < 3; ++j) e.state[t * 3 + j] = id * 100 + t;
@@ -37,7 +37,7 @@ EpisodeBatch MakeEpisode(const ReplayBuffer& buffer, int id, int length) {
 
 TEST(ReplayBufferTest, SamplesDistinctEpisodesTruncatedToTheLongest) {
   ReplayBuffer buffer(10, SmallSpec());
-  for (int id = 1; id <= 4; ++id) buffer.Insert(MakeEpisode(buffer, id, id), id);
+  for (int id = 1; id <= 4; ++id) buffer.Insert(MakeEpisode(id, id), id);
   EXPECT_EQ(buffer.size(), 4);
   EXPECT_FALSE(buffer.CanSample(5));
   Rng rng(3);
@@ -63,9 +63,9 @@ TEST(ReplayBufferTest, SamplesDistinctEpisodesTruncatedToTheLongest) {
 
 TEST(ReplayBufferTest, RingReplacesTheOldestAndOverwritesStaleSlots) {
   ReplayBuffer buffer(2, SmallSpec());
-  buffer.Insert(MakeEpisode(buffer, 1, 5), 5);
-  buffer.Insert(MakeEpisode(buffer, 2, 5), 5);
-  buffer.Insert(MakeEpisode(buffer, 3, 1), 1);  // replaces episode 1
+  buffer.Insert(MakeEpisode(1, 5), 5);
+  buffer.Insert(MakeEpisode(2, 5), 5);
+  buffer.Insert(MakeEpisode(3, 1), 1);  // replaces episode 1
   Rng rng(1);
   EpisodeBatch batch;
   std::set<int> seen;
@@ -81,7 +81,7 @@ TEST(ReplayBufferTest, RingReplacesTheOldestAndOverwritesStaleSlots) {
 
 TEST(ReplayBufferTest, SamplingIsUniform) {
   ReplayBuffer buffer(8, SmallSpec());
-  for (int id = 0; id < 8; ++id) buffer.Insert(MakeEpisode(buffer, id, 2), 2);
+  for (int id = 0; id < 8; ++id) buffer.Insert(MakeEpisode(id, 2), 2);
   Rng rng(5);
   EpisodeBatch batch;
   std::vector<int> counts(8, 0);
@@ -96,7 +96,7 @@ TEST(ReplayBufferTest, SamplingIsUniform) {
 
 TEST(ReplayBufferTest, SaveLoadRestoresContentsAndSampling) {
   ReplayBuffer a(4, SmallSpec()), b(4, SmallSpec());
-  for (int id = 1; id <= 3; ++id) a.Insert(MakeEpisode(a, id, id), id);
+  for (int id = 1; id <= 3; ++id) a.Insert(MakeEpisode(id, id), id);
   nn::TensorArchive archive;
   a.Save("replay", &archive);
   auto parsed = nn::TensorArchive::Parse(archive.Serialize());

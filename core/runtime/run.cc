@@ -1,7 +1,6 @@
 #include "core/runtime/run.h"
 
 #include <algorithm>
-#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <new>
@@ -105,10 +104,9 @@ int64_t DefaultRunMemoryLimit() {
 namespace {
 
 absl::Status WriteText(const fs::path& path, const std::string& text) {
-  // A temporary name of its own per call: two writers of one file must not write into, or rename,
-  // each other's temporary (the file would end up torn).
-  static std::atomic<uint64_t> counter{0};
-  const fs::path tmp = absl::StrCat(path.string(), ".tmp.", ::getpid(), ".", counter++);
+  // One writer per file at a time (WriteStatus serializes status.json's; the others are written
+  // by whoever holds the run exclusively), so one temporary name per file suffices.
+  const fs::path tmp = path.string() + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
