@@ -11,6 +11,8 @@ target_link_libraries(cadp_envs PUBLIC absl::status absl::statusor absl::strings
 if(CADP_BUILD_TESTS)
   cadp_test(NAME combat_test SOURCES combat_test.cc scripted_test.cc LIBS cadp_envs
             LABELS envs)
+  cadp_test(NAME combat_exploit_test SOURCES exploit_test.cc LIBS cadp_envs
+            LABELS envs)
   cadp_test(NAME combat_alloc_test SOURCES combat_alloc_test.cc LIBS cadp_envs
             LABELS envs)
 endif()

@@ -16,6 +16,12 @@ namespace {
 constexpr float kMoveAmount = 2.0f;      // SMAC: a move order targets a point 2 units away
 constexpr float kMaskMoveCheck = 1.0f;   // SMAC checks the cell move_amount / 2 away
 constexpr float kLeash = 1.0f;           // enemy AI keeps a target this far beyond scan range
+// SC2 weapons keep firing at a target that has been shot while it stays within range plus the
+// weapon's range slop (1 in the stock weapon data), so a unit that backs off a step is still hit.
+constexpr float kRangeSlop = 1.0f;
+// The enemy AI answers an attacker (its own, or a friend's within its sight) for this long after
+// the hit, while it can see the attacker.
+constexpr float kAnswerSeconds = 2.0f;
 constexpr float kArrived = 0.5f;         // attack-move: close enough to the point
 constexpr float kHealerSearch = 8.0f;    // enemy medivac: looks for damaged friends this far
 constexpr float kBeamHalfLength = 1.4f;  // colossus beam: 2.8 x 0.3 across the shot line
@@ -54,6 +60,7 @@ CombatEnv::CombatEnv(const CombatScenario& scenario, const CombatOptions& option
   last_actions_.assign(n_agents_, -1);
   alive_at_start_.assign(n_units_, 1);
   bodies_.resize(n_units_);
+  intents_.resize(n_units_);
   std::fill(std::begin(ally_type_index_), std::end(ally_type_index_), int8_t{-1});
   std::fill(std::begin(enemy_type_index_), std::end(enemy_type_index_), int8_t{-1});
   for (size_t i = 0; i < scenario_.ally_type_order.size(); ++i) {
@@ -365,7 +372,7 @@ void CombatEnv::DoReset() {
         e.move_y = attack_point_y_;
         break;
       case EnemyOrder::kAttackAllies:
-        e.target = NearestTarget(n_agents_ + k, 1e9f, false);
+        e.target = NearestTarget(n_agents_ + k, 1e9f);
         e.forced_target = e.target >= 0;
         break;
       case EnemyOrder::kNone:
@@ -541,18 +548,26 @@ bool Nudge(CombatEnv::Body& b, float dx, float dy) {
 }  // namespace
 
 void CombatEnv::ResolveOverlaps(int passes) {
-  // SC2 separation: overlapping units of one layer (ground, colossi, air) push each other apart,
-  // half the overlap each (static structures do not move). Sweep and prune along x over a compact
-  // copy of the living units.
+  // SC2 separation: overlapping units of one layer (ground, colossi, air) come apart. Friends push
+  // friends, half the overlap each, except that a unit standing to attack holds its ground and
+  // the other yields; enemies never push each other: they block, so of two enemies the one that
+  // walked in since the last pass is moved back. Static structures never move. Sweep and prune
+  // along x over a compact copy of the living units.
   int n = 0;
   float max_radius = 0;
   for (int i = 0; i < n_units_; ++i) {
     const Unit& u = units_[i];
     if (!u.alive) continue;
     const UnitStats& st = *u.stats;
-    bodies_[n++] = Body{u.x,          u.y,
-                        st.radius,    static_cast<uint8_t>(st.air ? 2 : (st.cliff_walker ? 1 : 0)),
-                        st.speed > 0, static_cast<int16_t>(i),
+    bodies_[n++] = Body{u.x,
+                        u.y,
+                        st.radius,
+                        static_cast<uint8_t>(st.air ? 2 : (st.cliff_walker ? 1 : 0)),
+                        st.speed > 0,
+                        u.ally,
+                        u.holding,
+                        u.moved,
+                        static_cast<int16_t>(i),
                         GridFor(u)};
     max_radius = std::max(max_radius, st.radius);
   }
@@ -590,7 +605,14 @@ void CombatEnv::ResolveOverlaps(int passes) {
           dy = sign * std::sin(angle);
           d = 1;
         }
-        const float wa = a.movable ? 1.0f : 0.0f, wb = b.movable ? 1.0f : 0.0f;
+        // Who yields: among friends the one that is not holding, among enemies the one that moved;
+        // both when the rule cannot tell them apart, and both in the second half of a step's
+        // passes, where what is left is a jam (a unit held between a holder and an enemy) that
+        // SC2's pathing would never have let form.
+        const bool friends = a.ally == b.ally;
+        bool ya = friends ? !a.holding : a.moved, yb = friends ? !b.holding : b.moved;
+        if (ya == yb || 2 * pass >= passes && passes > 1) ya = yb = true;
+        const float wa = a.movable && ya ? 1.0f : 0.0f, wb = b.movable && yb ? 1.0f : 0.0f;
         if (wa + wb == 0) continue;
         const float ux = dx / d, uy = dy / d;
         // Each moves its share, sliding along walls; a share that a wall (or immobility) stops
@@ -673,25 +695,60 @@ void CombatEnv::Fire(int attacker, int target) {
   Damage(attacker, t, HitDamage(s, t), s.hits);
 }
 
-int CombatEnv::NearestTarget(int index, float max_edge_distance, bool scan,
-                             bool healers_only) const {
-  // The nearest opposing unit that `index` can hit within max_edge_distance. With scan, the
-  // distance runs from the scanner's centre to the candidate's edge (SMAClite's model of SC2
-  // target acquisition); otherwise edge to edge (weapon range).
+int CombatEnv::NearestTarget(int index, float max_edge_distance, bool healers_only) const {
+  // The opposing unit that `index` can hit within max_edge_distance, edge to edge as SC2 measures
+  // every range (acquisition too): units attacking `index` first (SC2 answers its attackers before
+  // other targets), then the nearest.
   const Unit& u = units_[index];
   const int first = u.ally ? n_agents_ : 0, last = u.ally ? n_units_ : n_agents_;
-  const float own = scan ? 0.0f : u.stats->radius;
+  const float own = u.stats->radius;
   int best = -1;
+  bool best_attacks = false;
   float best_d = max_edge_distance;
   for (int i = first; i < last; ++i) {
     const Unit& v = units_[i];
     if (!v.alive || !CanHit(u, v) || (healers_only && !v.stats->healer)) continue;
-    const float reach = best_d + own + v.stats->radius;  // centre distance that would qualify
+    const bool attacks = v.target == index;
+    if (best_attacks && !attacks) continue;
+    const float limit = best_attacks == attacks ? best_d : max_edge_distance;
+    const float reach = limit + own + v.stats->radius;  // centre distance that would qualify
     const float dx = v.x - u.x, dy = v.y - u.y;
     const float d2 = dx * dx + dy * dy;
     if (d2 > reach * reach) continue;
     const float d = std::sqrt(d2) - own - v.stats->radius;
-    if (best < 0 ? d <= best_d : d < best_d) best_d = d, best = i;
+    if (best < 0 || attacks != best_attacks || d < best_d) {
+      best_d = d, best = i, best_attacks = attacks;
+    }
+  }
+  return best;
+}
+
+void CombatEnv::SetTarget(Unit& u, int target) {
+  if (target != u.target) u.engaged = false;
+  u.target = target;
+}
+
+int CombatEnv::AttackerToAnswer(int index) const {
+  // An attacker the AI unit answers: the one that hit it within kAnswerSeconds, else the nearest
+  // one that hit a friend within its sight as recently; only while it can see (and hit) it. SC2
+  // units on attack-move or idle join a fight that a nearby friend is in.
+  const Unit& u = units_[index];
+  const float sight = u.stats->sight;
+  auto usable = [&](int a) {
+    if (a < 0 || !units_[a].alive || !CanHit(u, units_[a])) return false;
+    return Dist(u.x, u.y, units_[a].x, units_[a].y) <= sight;
+  };
+  if (u.since_damage <= kAnswerSeconds && usable(u.last_attacker)) return u.last_attacker;
+  const int first = u.ally ? 0 : n_agents_, last = u.ally ? n_agents_ : n_units_;
+  int best = -1;
+  float best_d = 1e30f;
+  for (int i = first; i < last; ++i) {
+    const Unit& f = units_[i];
+    if (i == index || !f.alive || f.since_damage > kAnswerSeconds) continue;
+    if (Dist(u.x, u.y, f.x, f.y) > sight || !usable(f.last_attacker)) continue;
+    const Unit& a = units_[f.last_attacker];
+    const float d = Dist(u.x, u.y, a.x, a.y);
+    if (d < best_d) best_d = d, best = f.last_attacker;
   }
   return best;
 }
@@ -724,18 +781,20 @@ void CombatEnv::HealerAi(int index) {
 }
 
 void CombatEnv::EnemyAi(int index) {
+  // SMAC's enemies hold one attack-move order; SC2's unit AI does the rest (SMAClite's model,
+  // smac-like-sim.md section 6.2, where docs/environments.md says why we depart from it).
   Unit& u = units_[index];
   if (u.stats->healer) {
     HealerAi(index);
     return;
   }
   if (u.stats->damage <= 0) return;
-  if (u.target >= 0 && !units_[u.target].alive) u.target = -1;
+  if (u.target >= 0 && !units_[u.target].alive) SetTarget(u, -1);
   if (u.forced_target) {
     if (u.target >= 0) return;  // an attack order on a unit: chase it until it dies
     u.forced_target = false;
     if (scenario_.enemy_order == EnemyOrder::kAttackAllies) {
-      u.target = NearestTarget(index, 1e9f, false);
+      SetTarget(u, NearestTarget(index, 1e9f));
       u.forced_target = u.target >= 0;
       return;
     }
@@ -744,71 +803,77 @@ void CombatEnv::EnemyAi(int index) {
   if (allies_have_healer_ && u.stats->hits_air &&
       (u.target < 0 || !units_[u.target].stats->healer)) {
     // Healers first (SMAClite's observation of SMAC's AI): a medivac within scan range wins.
-    const int healer = NearestTarget(index, scan, true, true);
+    const int healer = NearestTarget(index, scan, /*healers_only=*/true);
     if (healer >= 0) {
-      u.target = healer;
+      SetTarget(u, healer);
       return;
     }
   }
   if (u.target >= 0) {
     const Unit& t = units_[u.target];
     const float d = EdgeDist(u, t);
-    const bool attacks_me = t.target == index;
-    if (d <= u.stats->range) return;
-    if (d + u.stats->radius <= scan + kLeash || attacks_me) {
-      // Chasing: switch to another target already within weapon range (SC2 re-targets).
-      const int near = NearestTarget(index, u.stats->range, false);
-      if (near >= 0) u.target = near;
+    if (d <= u.stats->range + (u.engaged ? kRangeSlop : 0.0f)) return;  // in range: keep at it
+    // Out of range: chase a target that stays near (scan range plus a leash), or one that is
+    // fighting us while it is in sight; SC2 drops a chase when the target leaves its sight, so
+    // one unit cannot lead another away for good.
+    const bool fighting = t.target >= 0 && units_[t.target].ally != t.ally;
+    const bool in_sight = Dist(u.x, u.y, t.x, t.y) <= u.stats->sight;
+    if (d <= scan + kLeash || (fighting && in_sight)) {
+      // Chasing: switch to a target the weapon reaches now (SC2 re-targets).
+      const int near = NearestTarget(index, u.stats->range);
+      if (near >= 0) SetTarget(u, near);
       return;
     }
-    u.target = -1;
+    SetTarget(u, -1);
   }
-  u.target = NearestTarget(index, scan, true);
-  if (u.target < 0 && u.last_attacker >= 0) {
-    const Unit& a = units_[u.last_attacker];
-    if (a.alive && CanHit(u, a)) u.target = u.last_attacker;  // respond to an attack
-  }
+  int target = NearestTarget(index, scan);
+  if (target < 0) target = AttackerToAnswer(index);
+  SetTarget(u, target);
 }
 
-void CombatEnv::ActOrder(int index, bool alive_at_tick_start) {
+CombatEnv::Intent CombatEnv::DecideOrder(int index) {
   Unit& u = units_[index];
   const UnitStats& s = *u.stats;
-  const float step = s.speed * kTickSeconds;
+  u.holding = false;
+  Intent in;
   if (u.target >= 0) {
     Unit& t = units_[u.target];
     if (!t.alive) {
-      u.target = -1;
+      SetTarget(u, -1);
     } else if (s.healer) {
       if (t.health >= t.health_max || u.energy <= 0) {
-        u.target = -1;  // nothing to heal: the order is done
-        return;
+        SetTarget(u, -1);  // nothing to heal: the order is done
+        return in;
       }
       if (EdgeDist(u, t) <= s.heal_range) {
-        const float amount = std::min(
-            {s.heal_rate * kTickSeconds, t.health_max - t.health, u.energy * s.hp_per_energy});
-        t.health += amount;
-        u.energy -= amount / s.hp_per_energy;
+        in.kind = Intent::kHeal;
+        u.holding = true;
       } else {
-        MoveToward(index, t.x, t.y, step);
+        in.kind = Intent::kMove;
+        in.goal_x = t.x, in.goal_y = t.y;
       }
-      return;
+      return in;
     } else if (s.damage <= 0 || !CanHit(u, t)) {
-      u.target = -1;  // SC2 refuses the order; the unit stands
-      return;
+      SetTarget(u, -1);  // SC2 refuses the order; the unit stands
+      return in;
     } else {
-      if (EdgeDist(u, t) <= s.range) {
-        if (u.cooldown <= 0 && alive_at_tick_start) Fire(index, u.target);
+      if (EdgeDist(u, t) <= s.range + (u.engaged ? kRangeSlop : 0.0f)) {
+        u.holding = true;
+        if (u.cooldown <= 0) in.kind = Intent::kFire;
       } else {
-        MoveToward(index, t.x, t.y, step);
+        in.kind = Intent::kMove;
+        in.goal_x = t.x, in.goal_y = t.y;
       }
-      return;
+      return in;
     }
   }
   if (u.has_move) {
     const float d = Dist(u.x, u.y, u.move_x, u.move_y);
-    if (!u.ally && d < kArrived) return;  // attack-move: arrived, idle and auto-acquire
-    MoveToward(index, u.move_x, u.move_y, step);
+    if (!u.ally && d < kArrived) return in;  // attack-move: arrived, idle and auto-acquire
+    in.kind = Intent::kMove;
+    in.goal_x = u.move_x, in.goal_y = u.move_y;
   }
+  return in;
 }
 
 void CombatEnv::UpdateAlive() {
@@ -818,12 +883,17 @@ void CombatEnv::UpdateAlive() {
       u.health = 0;
       u.shield = 0;
       u.target = -1;
+      u.engaged = false;
+      u.holding = false;
       u.has_move = false;
     }
   }
 }
 
 void CombatEnv::Tick() {
+  if (ticks_ % 2 == 0) {
+    for (Unit& u : units_) u.moved = false;  // separation runs every other tick
+  }
   for (int i = 0; i < n_units_; ++i) {
     Unit& u = units_[i];
     alive_at_start_[i] = u.alive;
@@ -840,11 +910,36 @@ void CombatEnv::Tick() {
     if (s.energy_max > 0)
       u.energy = std::min(s.energy_max, u.energy + s.energy_regen * kTickSeconds);
   }
+  // Both sides act on one game loop, as in SC2: the AI picks its targets and every unit decides
+  // from the state at the tick's start; then all shots land, then all units move. (When the
+  // agents moved and fired first, a marine stepping out of range was never shot by an enemy that
+  // had it in range.)
   for (int i = n_agents_; i < n_units_; ++i) {
     if (units_[i].alive) EnemyAi(i);
   }
   for (int i = 0; i < n_units_; ++i) {
-    if (units_[i].alive) ActOrder(i, alive_at_start_[i]);
+    intents_[i] = units_[i].alive ? DecideOrder(i) : Intent();
+  }
+  for (int i = 0; i < n_units_; ++i) {
+    Unit& u = units_[i];
+    if (intents_[i].kind == Intent::kFire) {
+      Fire(i, u.target);
+      u.engaged = true;
+    } else if (intents_[i].kind == Intent::kHeal) {
+      const UnitStats& s = *u.stats;
+      Unit& t = units_[u.target];
+      const float amount = std::min(
+          {s.heal_rate * kTickSeconds, t.health_max - t.health, u.energy * s.hp_per_energy});
+      t.health += amount;
+      u.energy -= amount / s.hp_per_energy;
+    }
+  }
+  for (int i = 0; i < n_units_; ++i) {
+    if (intents_[i].kind != Intent::kMove) continue;
+    Unit& u = units_[i];
+    const float x = u.x, y = u.y;
+    MoveToward(i, intents_[i].goal_x, intents_[i].goal_y, u.stats->speed * kTickSeconds);
+    u.moved |= u.x != x || u.y != y;
   }
   UpdateAlive();
   // Separation every other tick (units move at most 0.18 per tick); a step ends with full passes.
@@ -904,6 +999,7 @@ bool CombatEnv::IsActionAvailable(int agent, int action) const {
 void CombatEnv::ApplyAction(int agent, int action) {
   Unit& u = units_[agent];
   if (!u.alive) return;
+  const int previous_target = u.target;
   u.target = -1;
   u.has_move = false;
   switch (action) {
@@ -927,6 +1023,8 @@ void CombatEnv::ApplyAction(int agent, int action) {
       break;
     }
   }
+  // SMAC repeats the attack command every step; SC2 carries on with the same target.
+  if (u.target != previous_target) u.engaged = false;
 }
 
 int CombatEnv::GameEnd() const {

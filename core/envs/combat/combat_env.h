@@ -103,7 +103,13 @@ struct Unit {
   bool has_move = false;
   float move_x = 0, move_y = 0;
   bool forced_target = false;  // enemy: an attack order on a unit (chase until it dies)
-  int last_attacker = -1;      // enemy AI: responds to the last unit that hit it
+  // Has fired at its current target: keeps firing while the target is within weapon range plus
+  // SC2's range slop, without stepping closer.
+  bool engaged = false;
+  int last_attacker = -1;  // the unit that hit it last (since_damage ago); the AI answers it
+  // Separation: stood attacking (a target in range) this tick, and moved since the last pass.
+  bool holding = false;
+  bool moved = false;
   // Reward bookkeeping: health + shield at the start of the step, and whether its death was paid.
   float prev_health = 0, prev_shield = 0;
   bool death_counted = false;
@@ -143,8 +149,11 @@ class CombatEnv final : public Environment {
   // A unit's collision body, as separation works on it (implementation detail).
   struct Body {
     float x, y, r;
-    uint8_t layer;  // 0 ground, 1 cliff walkers, 2 air
+    uint8_t layer;  // 0 ground, 1 cliff walkers (colossi: small units walk under them), 2 air
     bool movable;
+    bool ally;     // the side: only friends push each other, enemies block
+    bool holding;  // attacking: holds its ground against pushing friends
+    bool moved;    // moved since the last pass: the one of two enemies that walked in yields
     int16_t index;
     const PathingGrid* grid;  // nullptr: anywhere on the map
   };
@@ -171,8 +180,15 @@ class CombatEnv final : public Environment {
   void Tick();
   void EnemyAi(int index);
   void HealerAi(int index);
-  int NearestTarget(int index, float max_edge_distance, bool scan, bool healers_only = false) const;
-  void ActOrder(int index, bool alive_at_tick_start);
+  int NearestTarget(int index, float max_edge_distance, bool healers_only = false) const;
+  int AttackerToAnswer(int index) const;
+  void SetTarget(Unit& u, int target);
+  // What a unit does this tick, decided from the state at the tick's start (both sides alike).
+  struct Intent {
+    enum Kind : uint8_t { kNone, kFire, kHeal, kMove } kind = kNone;
+    float goal_x = 0, goal_y = 0;
+  };
+  Intent DecideOrder(int index);
   void MoveToward(int index, float gx, float gy, float max_dist);
   void TryMove(Unit& u, float dx, float dy, const PathingGrid* grid);
   void Fire(int attacker, int target);
@@ -203,7 +219,8 @@ class CombatEnv final : public Environment {
   std::vector<Unit> units_;
   std::vector<int32_t> last_actions_;  // per agent, -1 before the first step
   std::vector<uint8_t> alive_at_start_;
-  std::vector<Body> bodies_;  // scratch for ResolveOverlaps
+  std::vector<Body> bodies_;      // scratch for ResolveOverlaps
+  std::vector<Intent> intents_;  // scratch for Tick
   float attack_point_x_ = 0, attack_point_y_ = 0;
   int ticks_ = 0;
   mutable std::vector<FlowField> fields_;

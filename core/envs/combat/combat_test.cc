@@ -272,6 +272,125 @@ TEST_F(MechanicsTest, MedivacHealsWithEnergy) {
   EXPECT_NEAR(U(1).energy, energy - 3 + 0.5625f, 1e-3) << "3 HP per energy, 0.5625/s regen";
 }
 
+// ---------------------------------------------------------------------------------------------
+// The enemy AI and the tick order (issue 11): how SC2's units acquire, answer, chase and give up,
+// and that both sides act on the same game loop.
+
+// A marine that turns away from an enemy marine that has it in range is shot as it goes: both
+// act on the tick's starting state. (When the agents moved first, the enemy only ever saw it out
+// of range, and pulling back was free.) Range slop keeps the enemy firing for the next steps.
+TEST_F(MechanicsTest, RetreatingUnitChasedByAnEqualEnemyTakesFire) {
+  Build(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  Place(0, 10, 10);
+  Place(1, 10 + 5.7f, 10);  // edge distance 4.95: in range
+  U(1).target = 0;
+  U(1).cooldown = 0;
+  Step({kMoveWest});
+  EXPECT_LT(U(0).health, 45) << "shot in the tick it turned away";
+}
+
+// Range slop: a unit that has fired at its target keeps firing without stepping closer while the
+// target stays within range + 1, so a target that backs off one step is still hit.
+TEST_F(MechanicsTest, AnEngagedUnitFiresWithinRangeSlop) {
+  Build(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  Place(0, 10, 10);
+  Place(1, 10 + 5.7f, 10);
+  U(1).health = 1000;
+  U(0).target = 1;
+  env_->TickForTest();
+  ASSERT_LT(U(1).health, 1000) << "first shot";
+  Place(1, 10 + 6.4f, 10);  // edge distance 5.65: beyond range 5, within 5 + slop 1
+  const float health = U(1).health;
+  for (int t = 0; t < 16; ++t) env_->TickForTest();
+  EXPECT_LT(U(1).health, health) << "fired again";
+  EXPECT_FLOAT_EQ(U(0).x, 10) << "without stepping closer";
+}
+
+// Acquisition runs edge to edge like every SC2 range: an idle marine picks up a marine 5.7 from
+// its centre (5 + both radii = 5.75), which the old centre-to-edge scan (5.375) missed.
+TEST_F(MechanicsTest, IdleEnemyAcquiresEdgeToEdge) {
+  Build(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  Place(0, 10, 10);
+  Place(1, 15.7f, 10);
+  Step({kStop});
+  EXPECT_EQ(U(1).target, 0);
+  EXPECT_LT(U(0).health, 45);
+  Build(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  Place(0, 10, 10);
+  Place(1, 15.9f, 10);
+  Step({kStop});
+  EXPECT_EQ(U(1).target, -1) << "beyond 5.75: out of acquisition range";
+}
+
+// The idle neighbours of an attacked unit join the fight (SC2's units answer a friend's attacker
+// they can see), though the attacker stands beyond their own acquisition range.
+TEST_F(MechanicsTest, IdleNeighboursAnswerAnAttackOnAFriend) {
+  Build(UnitType::kMarine, 1, UnitType::kMarine, 3);
+  Place(0, 14.3f, 10);
+  Place(1, 20, 10);      // the victim: 5.7 from the agent
+  Place(2, 21, 10.5f);   // 6.72 from the agent
+  Place(3, 21.5f, 9.0f);  // 7.27 from the agent
+  Step({kFirstTargetAction});
+  Step({kFirstTargetAction});
+  EXPECT_EQ(U(1).target, 0);
+  EXPECT_EQ(U(2).target, 0) << "a neighbour answers";
+  EXPECT_EQ(U(3).target, 0) << "a neighbour answers";
+}
+
+// A unit gives up a chase once the runner stops fighting and gets away: an agent hits an idle
+// enemy and then runs; the enemy follows for a few seconds at most, never across the map (the
+// old AI chased its last attacker at any distance, forever).
+TEST_F(MechanicsTest, AChaseEndsWhenTheTargetRunsAway) {
+  Build(UnitType::kMarine, 1, UnitType::kMarine, 1);
+  Place(0, 24, 10);
+  Place(1, 29.7f, 10);
+  U(1).health = 1000;  // survives the hits: only its chase matters
+  Step({kFirstTargetAction});
+  ASSERT_EQ(U(1).target, 0);
+  U(0).health = 1000;
+  for (int step = 0; step < 16; ++step) Step({kMoveWest});
+  EXPECT_EQ(U(1).target, -1);
+  EXPECT_GT(U(1).x, 22.0f) << "the chase ended within a few seconds";
+  EXPECT_LT(U(0).x, 12.0f);
+}
+
+// Collisions as SC2 resolves them at this level: enemies block and are never pushed by the other
+// side; friends push friends that are idle or moving, but a friend that stands attacking holds its
+// ground and the mover yields.
+TEST_F(MechanicsTest, EnemiesBlockAndAttackingFriendsHoldTheirGround) {
+  // An agent walks straight into an enemy that is busy shooting another agent.
+  Build(UnitType::kMarine, 2, UnitType::kMarine, 1);
+  Place(0, 12, 16);  // the enemy's target
+  Place(1, 8, 10);   // walks east into the enemy
+  Place(2, 12 + 5.7f, 10 + 0.0f);
+  U(2).target = 0;
+  U(0).health = U(1).health = 1000;
+  const float ex = U(2).x, ey = U(2).y;
+  for (int step = 0; step < 10; ++step) Step({kStop, kMoveEast});
+  EXPECT_NEAR(U(2).x, ex, 1e-4) << "the enemy is not pushed";
+  EXPECT_NEAR(U(2).y, ey, 1e-4);
+  EXPECT_LT(U(1).x, ex) << "the agent did not walk through it";
+
+  // An idle friend is pushed aside by a walking one.
+  Build(UnitType::kMarine, 2, UnitType::kMarine, 1);
+  Place(0, 10, 10);
+  Place(1, 8.5f, 10);
+  Place(2, 28, 28);
+  for (int step = 0; step < 3; ++step) Step({kStop, kMoveEast});
+  EXPECT_GT(std::hypot(U(0).x - 10, U(0).y - 10), 0.3f) << "the idle friend yields";
+
+  // A friend that stands attacking is not.
+  Build(UnitType::kMarine, 2, UnitType::kMarine, 1);
+  Place(0, 10, 10);
+  Place(1, 8.5f, 10);
+  Place(2, 10 + 5.5f, 10);  // in range of agent 0
+  U(2).health = 1000;
+  U(0).health = U(1).health = 1000;
+  for (int step = 0; step < 3; ++step) Step({kFirstTargetAction, kMoveEast});
+  EXPECT_NEAR(U(0).x, 10, 1e-4) << "the attacking friend holds";
+  EXPECT_NEAR(U(0).y, 10, 1e-4);
+}
+
 TEST_F(MechanicsTest, ShieldsRegenerateAfterTenSecondsAndZergRegenerates) {
   Build(UnitType::kStalker, 1, UnitType::kZergling, 1);
   U(0).shield = 40;

@@ -65,23 +65,23 @@ TEST(ScriptedTest, FocusFireConcentratesOnOneEnemy) {
 
 // In 3m the built-in AI usually shoots first (it reacts every game loop, the script every 0.5 s,
 // and it retargets at once when its target dies) and its nearest-target rule also concentrates
-// fire, so focus fire wins about half of 3m (docs/environments.md); where concentrating fire
-// matters more it dominates.
+// fire, so focus fire wins under half of 3m (docs/environments.md); where concentrating fire
+// matters more it wins most battles.
 // The bars sit at least 4 binomial standard deviations below the rates measured with seeds 1 and 2
-// (3m 0.575 / 0.505 over 200 episodes, sd 0.035; 2s3z 0.945 / 0.90 and MMM 0.925 / 0.895 over
-// 200, sd 0.03 at 100 episodes): code built for another CPU rounds differently and plays other
+// (3m 0.420 / 0.430 over 200 episodes, sd 0.035; 2s3z 0.725 / 0.685 and MMM 0.630 / 0.590 over
+// 200, sd 0.047 at 100 episodes): code built for another CPU rounds differently and plays other
 // episodes, and must not fail by chance.
-TEST(ScriptedTest, FocusFireWinsHalfOf3mAndMostOf2s3zAndMmm) {
+TEST(ScriptedTest, FocusFireWinsSomeOf3mAndMostOf2s3zAndMmm) {
   auto r3 = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 200, 1);
   ASSERT_TRUE(r3.ok()) << r3.status();
-  EXPECT_GE(r3->win_rate, 0.35) << "mean_return " << r3->mean_return;
-  EXPECT_GT(r3->mean_return, 12.0);
+  EXPECT_GE(r3->win_rate, 0.28) << "mean_return " << r3->mean_return;
+  EXPECT_GT(r3->mean_return, 11.0);
   auto r = PlayScriptedEpisodes("combat/2s3z", EnvironmentOptions(), "focus-fire", 100, 1);
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_GE(r->win_rate, 0.75) << "mean_return " << r->mean_return;
+  EXPECT_GE(r->win_rate, 0.5) << "mean_return " << r->mean_return;
   r = PlayScriptedEpisodes("combat/MMM", EnvironmentOptions(), "focus-fire", 100, 1);
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_GE(r->win_rate, 0.75) << "mean_return " << r->mean_return;
+  EXPECT_GE(r->win_rate, 0.4) << "mean_return " << r->mean_return;
 }
 
 // SMAC's heuristic (starcraft2.py get_agent_action_heuristic): each agent takes the enemy
@@ -250,17 +250,19 @@ TEST(ScriptedTest, SmacHeuristicNeedsAMemoryAndACombatEnvironment) {
 }
 
 // Each agent on its own closest enemy splits the fire, so SMAC's heuristic wins less than focus
-// fire where both sides are equal (docs/environments.md). Bars at least 4 binomial standard
-// deviations below the rates measured with seeds 1 and 2 over 200 episodes (3m 0.325 / 0.255, sd
-// 0.032; MMM 0.655 / 0.705, sd 0.047 at 100 episodes), as in the focus-fire test above.
-TEST(ScriptedTest, SmacHeuristicWinsSomeOf3mAndMostOfMmm) {
+// fire on MMM (docs/environments.md); on 3m it wins more, since its agents keep shooting the
+// target they started on while the built-in AI answers attackers first and spreads its fire. Bars
+// at least 4 binomial standard deviations below the rates measured with seeds 1 and 2 over 200
+// episodes (3m 0.670 / 0.655, sd 0.033; MMM 0.355 / 0.330, sd 0.048 at 100 episodes), as in the
+// focus-fire test above.
+TEST(ScriptedTest, SmacHeuristicWinsMostOf3mAndSomeOfMmm) {
   auto r = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "smac-heuristic", 200, 1);
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_GE(r->win_rate, 0.12) << "mean_return " << r->mean_return;
-  EXPECT_GT(r->mean_return, 9.0);
+  EXPECT_GE(r->win_rate, 0.5) << "mean_return " << r->mean_return;
+  EXPECT_GT(r->mean_return, 12.0);
   r = PlayScriptedEpisodes("combat/MMM", EnvironmentOptions(), "smac-heuristic", 100, 1);
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_GE(r->win_rate, 0.45) << "mean_return " << r->mean_return;
+  EXPECT_GE(r->win_rate, 0.15) << "mean_return " << r->mean_return;
 }
 
 TEST(ScriptedTest, RandomAlmostNeverWins3m) {
