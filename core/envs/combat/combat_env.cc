@@ -1000,6 +1000,7 @@ void CombatEnv::ApplyAction(int agent, int action) {
   Unit& u = units_[agent];
   if (!u.alive) return;
   const int previous_target = u.target;
+  const bool previous_move = u.has_move;
   u.target = -1;
   u.has_move = false;
   switch (action) {
@@ -1020,6 +1021,12 @@ void CombatEnv::ApplyAction(int agent, int action) {
     default: {
       const int k = action - kFirstTargetAction;
       u.target = u.stats->healer ? k : n_agents_ + k;
+      if (!u.stats->healer && !CanHit(u, units_[u.target])) {
+        // SC2 rejects an attack its weapon cannot make (a marauder on the medivac, which SMAC's
+        // mask offers on MMM maps): the previous order carries on.
+        u.target = previous_target;
+        u.has_move = previous_move;
+      }
       break;
     }
   }
@@ -1041,9 +1048,11 @@ int CombatEnv::GameEnd() const {
       enemy_medivac += medivac;
     }
   }
+  // SMAC's order of checks: with the medivac rule (only_medivac_left), a side without a living
+  // non-medivac unit has lost, so both sides dead is a defeat on MMM maps and a draw elsewhere.
   const bool rule = scenario_.medivac_rule;
-  if ((n_ally == 0 && n_enemy > 0) || (rule && n_ally > 0 && ally_medivac == n_ally)) return -1;
-  if ((n_ally > 0 && n_enemy == 0) || (rule && n_enemy > 0 && enemy_medivac == n_enemy)) return 1;
+  if ((n_ally == 0 && n_enemy > 0) || (rule && ally_medivac == n_ally)) return -1;
+  if ((n_ally > 0 && n_enemy == 0) || (rule && enemy_medivac == n_enemy)) return 1;
   if (n_ally == 0 && n_enemy == 0) return 0;
   return 2;
 }

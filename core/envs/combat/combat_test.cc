@@ -636,6 +636,52 @@ TEST(CombatRewardTest, MedivacLeftAloneLoses) {
   EXPECT_TRUE(r->info.battle_won) << "SMAC's MMM rule: an enemy with only a medivac has lost";
 }
 
+// SMAC checks only_medivac_left before the draw: on MMM maps both sides dead is a defeat (a
+// draw on other maps).
+TEST(CombatRewardTest, BothSidesDeadIsADefeatOnMmmAndADrawElsewhere) {
+  for (const char* map : {"MMM", "3m"}) {
+    float rewards[2];
+    for (int defeat = 0; defeat < 2; ++defeat) {
+      auto env = Make(map, {{"reward_defeat", defeat ? "-100" : "0"}, {"reward_scale", "false"}});
+      env->Reset();
+      for (Unit& u : env->mutable_units()) u.health = 0;
+      auto r = env->Step(std::vector<int32_t>(env->n_agents(), kStop));
+      ASSERT_TRUE(r.ok()) << r.status();
+      EXPECT_TRUE(r->terminated);
+      EXPECT_FALSE(r->info.battle_won);
+      rewards[defeat] = r->reward;
+    }
+    // The defeat reward is paid on a defeat only.
+    EXPECT_FLOAT_EQ(rewards[1] - rewards[0], std::string(map) == "MMM" ? -100.0f : 0.0f) << map;
+  }
+}
+
+// A marauder ordered onto the enemy medivac (SMAC's mask offers it) keeps its previous order, as
+// SC2 rejects an attack the weapon cannot make.
+TEST(CombatTest, AnAttackTheWeaponCannotMakeKeepsThePreviousOrder) {
+  auto env = Make("MMM");
+  env->Reset();
+  const int n = env->n_agents();
+  auto u = env->mutable_units();
+  int marauder = -1, enemy_medivac = -1;
+  for (int i = 0; i < static_cast<int>(u.size()); ++i) {
+    if (i < n && u[i].type == UnitType::kMarauder && marauder < 0) marauder = i;
+    if (i >= n && u[i].type == UnitType::kMedivac) enemy_medivac = i - n;
+  }
+  ASSERT_GE(marauder, 0);
+  ASSERT_GE(enemy_medivac, 0);
+  std::vector<int32_t> actions(n, kStop);
+  actions[marauder] = kMoveNorth;
+  ASSERT_TRUE(env->Step(actions).ok());
+  const float y = u[marauder].y;
+  u[n + enemy_medivac].x = u[marauder].x + 3;  // within shoot range: the mask offers it
+  u[n + enemy_medivac].y = u[marauder].y;
+  actions[marauder] = kFirstTargetAction + enemy_medivac;
+  ASSERT_TRUE(env->Step(actions).ok());
+  EXPECT_GT(u[marauder].y, y + 0.5f) << "still walking north";
+  EXPECT_EQ(u[marauder].target, -1);
+}
+
 TEST(CombatFrameTest, FrameHoldsEveryUnitWithItsTarget) {
   auto env = Make("3m");
   env->Reset();
