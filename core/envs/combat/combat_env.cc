@@ -29,6 +29,7 @@ constexpr float kBeamHalfWidth = 0.15f;
 constexpr uint16_t kUnreached = 0xFFFF;
 constexpr int kMaxFlowFields = 16;
 constexpr int kEndOfStepPasses = 8;
+constexpr int kPathingPoints = 8;  // SMAC's n_obs_pathing
 
 float Len(float dx, float dy) { return std::sqrt(dx * dx + dy * dy); }
 
@@ -97,16 +98,24 @@ void CombatEnv::BuildSpec() {
   ally_shield_ = scenario_.ally_race == Race::kProtoss;
   enemy_shield_ = scenario_.enemy_race == Race::kProtoss;
   const int n_actions = spec_.n_actions;
-  enemy_feat_ = 4 + 1 + enemy_shield_ + type_bits_;
-  ally_feat_ = 4 + 1 + ally_shield_ + type_bits_ + (options_.obs_last_action ? n_actions : 0);
-  own_feat_ = 1 + ally_shield_ + (options_.obs_own_pos ? 2 : 0) + type_bits_ +
+  // SMAC's blocks: health (and shield) of others only with obs_all_health, one's own only with
+  // obs_own_health; 8 surrounding pathing values after the move bits with obs_pathing_grid.
+  move_feat_ = 4 + (options_.obs_pathing_grid ? kPathingPoints : 0);
+  const int other_health = options_.obs_all_health ? 1 : 0;
+  enemy_feat_ = 4 + other_health * (1 + enemy_shield_) + type_bits_;
+  ally_feat_ = 4 + other_health * (1 + ally_shield_) + type_bits_ +
+               (options_.obs_last_action ? n_actions : 0);
+  own_feat_ = (options_.obs_own_health ? 1 + ally_shield_ : 0) + (options_.obs_own_pos ? 2 : 0) +
+              type_bits_ +
               (options_.obs_timestep_number ? 1 : 0);
-  spec_.obs_size = 4 + n_enemies_ * enemy_feat_ + (n_agents_ - 1) * ally_feat_ + own_feat_;
+  spec_.obs_size = move_feat_ + n_enemies_ * enemy_feat_ + (n_agents_ - 1) * ally_feat_ + own_feat_;
   ally_state_ = 4 + ally_shield_ + type_bits_;
   enemy_state_ = 3 + enemy_shield_ + type_bits_;
-  spec_.state_size = n_agents_ * ally_state_ + n_enemies_ * enemy_state_ +
-                     (options_.state_last_action ? n_agents_ * n_actions : 0) +
-                     (options_.state_timestep_number ? 1 : 0);
+  spec_.state_size = options_.obs_instead_of_state
+                         ? n_agents_ * spec_.obs_size  // SMAC: the agents' observations, joined
+                         : n_agents_ * ally_state_ + n_enemies_ * enemy_state_ +
+                               (options_.state_last_action ? n_agents_ * n_actions : 0) +
+                               (options_.state_timestep_number ? 1 : 0);
   spec_.unit_dim = ally_state_;
 
   spec_.action_names = {"no-op", "stop", "move_north", "move_south", "move_east", "move_west"};
@@ -128,18 +137,27 @@ void CombatEnv::BuildSpec() {
   };
   std::vector<std::string>& o = spec_.obs_feature_names;
   o = {"move/north", "move/south", "move/east", "move/west"};
+  if (options_.obs_pathing_grid) {
+    for (const char* f : {"n4", "s4", "e4", "w4", "ne2", "sw2", "se2", "nw2"}) {
+      o.push_back(absl::StrCat("pathing/", f));
+    }
+  }
   for (int k = 0; k < n_enemies_; ++k) {
     const std::string p = absl::StrCat("enemy_", k, "/");
-    for (const char* f : {"attackable", "distance", "rel_x", "rel_y", "health"}) {
-      o.push_back(p + f);
+    for (const char* f : {"attackable", "distance", "rel_x", "rel_y"}) o.push_back(p + f);
+    if (options_.obs_all_health) {
+      o.push_back(p + "health");
+      if (enemy_shield_) o.push_back(p + "shield");
     }
-    if (enemy_shield_) o.push_back(p + "shield");
     type_names(o, p, scenario_.enemy_type_order);
   }
   for (int j = 0; j < n_agents_ - 1; ++j) {
     const std::string p = absl::StrCat("ally_", j, "/");
-    for (const char* f : {"visible", "distance", "rel_x", "rel_y", "health"}) o.push_back(p + f);
-    if (ally_shield_) o.push_back(p + "shield");
+    for (const char* f : {"visible", "distance", "rel_x", "rel_y"}) o.push_back(p + f);
+    if (options_.obs_all_health) {
+      o.push_back(p + "health");
+      if (ally_shield_) o.push_back(p + "shield");
+    }
     type_names(o, p, scenario_.ally_type_order);
     if (options_.obs_last_action) {
       for (int a = 0; a < n_actions; ++a) {
@@ -147,8 +165,10 @@ void CombatEnv::BuildSpec() {
       }
     }
   }
-  o.push_back("own/health");
-  if (ally_shield_) o.push_back("own/shield");
+  if (options_.obs_own_health) {
+    o.push_back("own/health");
+    if (ally_shield_) o.push_back("own/shield");
+  }
   if (options_.obs_own_pos) {
     o.push_back("own/x");
     o.push_back("own/y");
@@ -178,6 +198,12 @@ void CombatEnv::BuildSpec() {
     }
   }
   if (options_.state_timestep_number) s.push_back("timestep");
+  if (options_.obs_instead_of_state) {
+    s.clear();
+    for (int i = 0; i < n_agents_; ++i) {
+      for (const std::string& name : o) s.push_back(absl::StrCat("agent_", i, "/", name));
+    }
+  }
   CADP_CHECK(static_cast<int>(o.size()) == spec_.obs_size);
   CADP_CHECK(static_cast<int>(s.size()) == spec_.state_size);
 }
@@ -1171,13 +1197,25 @@ void CombatEnv::WriteObservations(absl::Span<float> out) const {
   const int n_actions = spec_.n_actions;
   CADP_CHECK(static_cast<int>(out.size()) == n_agents_ * obs_size);
   std::fill(out.begin(), out.end(), 0.0f);
-  const int ally_base = 4 + n_enemies_ * enemy_feat_;
+  const int ally_base = move_feat_ + n_enemies_ * enemy_feat_;
   const int own_base = ally_base + (n_agents_ - 1) * ally_feat_;
   for (int i = 0; i < n_agents_; ++i) {
     const Unit& u = units_[i];
     if (!u.alive) continue;
     float* row = out.data() + i * obs_size;
     for (int a = kMoveNorth; a <= kMoveWest; ++a) row[a - kMoveNorth] = MoveAvailable(u, a);
+    if (options_.obs_pathing_grid) {
+      // SMAC's get_surrounding_pathing: the cells 2 * move_amount (4) away along the axes and
+      // move_amount (2) away on the diagonals of the unit's cell; 1 off the map.
+      const int cx = static_cast<int>(u.x), cy = static_cast<int>(u.y);
+      static constexpr int kOffsets[kPathingPoints][2] = {{0, 4},  {0, -4}, {4, 0},  {-4, 0},
+                                                          {2, 2},  {-2, -2}, {2, -2}, {-2, 2}};
+      for (int p = 0; p < kPathingPoints; ++p) {
+        const int px = cx + kOffsets[p][0], py = cy + kOffsets[p][1];
+        const bool inside = px >= 0 && py >= 0 && px < kMapSize && py < kMapSize;
+        row[4 + p] = !inside || scenario_.ground.Pathable(px, py) ? 1.0f : 0.0f;
+      }
+    }
     const float sight = u.sight;
     const float inv_sight = sight > 0 ? 1.0f / sight : 0.0f;
     for (int k = 0; k < n_enemies_; ++k) {
@@ -1186,16 +1224,16 @@ void CombatEnv::WriteObservations(absl::Span<float> out) const {
       const float dx = e.x - u.x, dy = e.y - u.y;
       const float d = std::sqrt(dx * dx + dy * dy);
       if (!(d < sight)) continue;
-      float* f = row + 4 + k * enemy_feat_;
+      float* f = row + move_feat_ + k * enemy_feat_;
       // SMAC copies the mask bit of action 6 + k (for a medivac that is the heal of ally k).
       f[0] = kFirstTargetAction + k < n_actions ? TargetAvailable(i, k) : 0.0f;
       f[1] = d * inv_sight;
       f[2] = dx * inv_sight;
       f[3] = dy * inv_sight;
-      f[4] = e.health / e.health_max;
-      int idx = 5;
-      if (enemy_shield_) {
-        f[idx++] = e.shield_max > 0 ? e.shield / e.shield_max : 0.0f;
+      int idx = 4;
+      if (options_.obs_all_health) {
+        f[idx++] = e.health / e.health_max;
+        if (enemy_shield_) f[idx++] = e.shield_max > 0 ? e.shield / e.shield_max : 0.0f;
       }
       const int t = enemy_type_index_[static_cast<int>(e.type)];
       if (type_bits_ > 0 && t >= 0) f[idx + t] = 1.0f;
@@ -1214,9 +1252,11 @@ void CombatEnv::WriteObservations(absl::Span<float> out) const {
       f[1] = d * inv_sight;
       f[2] = dx * inv_sight;
       f[3] = dy * inv_sight;
-      f[4] = a.health / a.health_max;
-      int idx = 5;
-      if (ally_shield_) f[idx++] = a.shield_max > 0 ? a.shield / a.shield_max : 0.0f;
+      int idx = 4;
+      if (options_.obs_all_health) {
+        f[idx++] = a.health / a.health_max;
+        if (ally_shield_) f[idx++] = a.shield_max > 0 ? a.shield / a.shield_max : 0.0f;
+      }
       const int t = ally_type_index_[static_cast<int>(a.type)];
       if (type_bits_ > 0 && t >= 0) f[idx + t] = 1.0f;
       idx += type_bits_;
@@ -1224,8 +1264,10 @@ void CombatEnv::WriteObservations(absl::Span<float> out) const {
     }
     float* f = row + own_base;
     int idx = 0;
-    f[idx++] = u.health / u.health_max;
-    if (ally_shield_) f[idx++] = u.shield_max > 0 ? u.shield / u.shield_max : 0.0f;
+    if (options_.obs_own_health) {
+      f[idx++] = u.health / u.health_max;
+      if (ally_shield_) f[idx++] = u.shield_max > 0 ? u.shield / u.shield_max : 0.0f;
+    }
     if (options_.obs_own_pos) {
       f[idx++] = u.x / kMapSize;
       f[idx++] = u.y / kMapSize;
@@ -1241,6 +1283,10 @@ void CombatEnv::WriteObservations(absl::Span<float> out) const {
 
 void CombatEnv::WriteState(absl::Span<float> out) const {
   CADP_CHECK(static_cast<int>(out.size()) == spec_.state_size);
+  if (options_.obs_instead_of_state) {
+    WriteObservations(out);  // SMAC's obs_instead_of_state: the observations, agent by agent
+    return;
+  }
   std::fill(out.begin(), out.end(), 0.0f);
   const float half = kMapSize / 2.0f;
   for (int i = 0; i < n_agents_; ++i) {
@@ -1322,6 +1368,11 @@ std::vector<OptionInfo> CombatOptionInfos(const CombatScenario& s) {
       {"obs_last_action", "false", "ally last-action one-hots inside the observation"},
       {"obs_own_pos", v2 ? "true" : "false", "own (x, y) / 32 in the observation"},
       {"obs_timestep_number", "false", "episode_step / episode_limit in the observation"},
+      {"obs_all_health", "true", "other units' health (and shield) in the observation"},
+      {"obs_own_health", "true", "own health (and shield) in the observation"},
+      {"obs_pathing_grid", "false", "8 surrounding pathing values after the move bits"},
+      {"obs_terrain_height", "false", "not offered (true is refused: no terrain heights)"},
+      {"obs_instead_of_state", "false", "the state is the agents' observations, joined"},
       {"state_last_action", "true", "all agents' last actions in the state"},
       {"state_timestep_number", "false", "episode_step / episode_limit in the state"},
       {"reward_sparse", "false", "+1 win, -1 loss, 0 otherwise"},
@@ -1398,6 +1449,17 @@ absl::StatusOr<CombatOptions> ParseCombatOptions(const CombatScenario& s,
   ASSIGN_OR_RETURN(c.obs_last_action, Bool(o, "obs_last_action", false));
   ASSIGN_OR_RETURN(c.obs_own_pos, Bool(o, "obs_own_pos", v2));
   ASSIGN_OR_RETURN(c.obs_timestep_number, Bool(o, "obs_timestep_number", false));
+  ASSIGN_OR_RETURN(c.obs_all_health, Bool(o, "obs_all_health", true));
+  ASSIGN_OR_RETURN(c.obs_own_health, Bool(o, "obs_own_health", true));
+  ASSIGN_OR_RETURN(c.obs_pathing_grid, Bool(o, "obs_pathing_grid", false));
+  ASSIGN_OR_RETURN(c.obs_instead_of_state, Bool(o, "obs_instead_of_state", false));
+  ASSIGN_OR_RETURN(const bool terrain_height, Bool(o, "obs_terrain_height", false));
+  if (terrain_height) {
+    // Refused rather than faked: the simulator's maps hold pathable cells, not SC2's heights.
+    return absl::InvalidArgumentError(
+        "obs_terrain_height=true is not offered: the combat maps have pathing grids but no "
+        "terrain heights (docs/environments.md, Options)");
+  }
   ASSIGN_OR_RETURN(c.state_last_action, Bool(o, "state_last_action", true));
   ASSIGN_OR_RETURN(c.state_timestep_number, Bool(o, "state_timestep_number", false));
   ASSIGN_OR_RETURN(c.reward_sparse, Bool(o, "reward_sparse", false));

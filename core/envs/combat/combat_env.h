@@ -59,6 +59,10 @@ struct CombatOptions {
   bool obs_last_action = false;
   bool obs_own_pos = false;  // generated scenarios: true
   bool obs_timestep_number = false;
+  bool obs_all_health = true;    // others' health and shield in the observation
+  bool obs_own_health = true;    // own health and shield
+  bool obs_pathing_grid = false;  // 8 surrounding pathing values (SMAC's n_obs_pathing)
+  bool obs_instead_of_state = false;  // the state is the joined observations
   bool state_last_action = true;
   bool state_timestep_number = false;
   bool reward_sparse = false;
@@ -210,7 +214,7 @@ class CombatEnv final : public Environment {
   int n_agents_ = 0, n_enemies_ = 0, n_units_ = 0;
   int type_bits_ = 0;
   bool ally_shield_ = false, enemy_shield_ = false;
-  int ally_feat_ = 0, enemy_feat_ = 0, own_feat_ = 0;
+  int move_feat_ = 4, ally_feat_ = 0, enemy_feat_ = 0, own_feat_ = 0;
   int ally_state_ = 0, enemy_state_ = 0;
   int8_t ally_type_index_[kNumUnitTypes];
   int8_t enemy_type_index_[kNumUnitTypes];

@@ -582,6 +582,57 @@ TEST(CombatOptionsTest, OptionalFeaturesChangeTheSizes) {
   }
 }
 
+// SMAC's obs_all_health, obs_own_health, obs_pathing_grid and obs_instead_of_state, with their
+// sizes from starcraft2.py's formulas (3s5z_vs_3s6z: Protoss, so health and shield go together).
+TEST(CombatOptionsTest, SmacObservationOptions) {
+  auto base = Make("3s5z_vs_3s6z");
+  ASSERT_EQ(base->spec().obs_size, 136);
+  auto no_health = Make("3s5z_vs_3s6z", {{"obs_all_health", "false"}, {"obs_own_health", "false"}});
+  ASSERT_NE(no_health, nullptr);
+  // 9 enemies and 7 allies lose health + shield (2 each), the agent its own 2.
+  EXPECT_EQ(no_health->spec().obs_size, 136 - 9 * 2 - 7 * 2 - 2);
+  EXPECT_EQ(no_health->spec().state_size, 230) << "the state keeps its health";
+
+  auto pathing = Make("corridor", {{"obs_pathing_grid", "true"}});
+  ASSERT_NE(pathing, nullptr);
+  EXPECT_EQ(pathing->spec().obs_size, 156 + 8);
+  pathing->Reset();
+  // Put agent 0 where its points differ: 4 east of it is a wall, 4 west pathable.
+  const PathingGrid& g = pathing->scenario().ground;
+  int cx = -1, cy = -1;
+  for (int y = 4; y < kMapSize - 4 && cx < 0; ++y) {
+    for (int x = 4; x < kMapSize - 4; ++x) {
+      if (g.Pathable(x, y) && !g.Pathable(x + 4, y) && g.Pathable(x - 4, y)) {
+        cx = x, cy = y;
+        break;
+      }
+    }
+  }
+  ASSERT_GE(cx, 0);
+  pathing->mutable_units()[0].x = cx + 0.5f;
+  pathing->mutable_units()[0].y = cy + 0.5f;
+  std::vector<float> obs = pathing->Observations();
+  const auto& names = pathing->spec().obs_feature_names;
+  ASSERT_EQ(names[4], "pathing/n4");
+  EXPECT_EQ(obs[4 + 2], 0.0f) << names[6];
+  EXPECT_EQ(obs[4 + 3], 1.0f) << names[7];
+  EXPECT_EQ(obs[4 + 0], g.Pathable(cx, cy + 4) ? 1.0f : 0.0f);
+  EXPECT_EQ(obs[4 + 4], g.Pathable(cx + 2, cy + 2) ? 1.0f : 0.0f);
+
+  auto joined = Make("5m_vs_6m", {{"obs_instead_of_state", "true"}});
+  ASSERT_NE(joined, nullptr);
+  EXPECT_EQ(joined->spec().state_size, 5 * 55);
+  joined->Reset();
+  EXPECT_EQ(joined->State(), joined->Observations());
+  EXPECT_EQ(joined->spec().state_feature_names[55], "agent_1/move/north");
+
+  auto bad = MakeCombatEnv(**FindCombatScenario("3m"),
+                           Options({{"obs_terrain_height", "true"}}), 1);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("terrain heights"), std::string::npos);
+}
+
 TEST(CombatOptionsTest, BadValuesNameTheOptionAndTheAcceptedValues) {
   const std::vector<std::pair<std::string, std::string>> bad = {
       {"sight_range", "-1"},    {"shoot_range", "far"},     {"episode_limit", "0"},
