@@ -10,7 +10,7 @@ import pytest
 from conftest import BIN_DIR, ROOT
 
 BUILD = os.path.dirname(BIN_DIR)
-LABELS = ["unit", "learning", "gradcheck", "oracle", "nn", "agents", "mixers", "learners",
+LABELS = ["unit", "learning", "gradcheck", "oracle", "behaviour", "nn", "agents", "mixers", "learners",
           "runtime", "envs", "server", "api", "client", "util"]
 
 

@@ -13,6 +13,8 @@ if(CADP_BUILD_TESTS)
             LABELS envs)
   cadp_test(NAME combat_exploit_test SOURCES exploit_test.cc LIBS cadp_envs
             LABELS envs)
+  cadp_test(NAME combat_behaviour_test SOURCES behaviour_test.cc LIBS cadp_envs
+            LABELS envs behaviour)
   cadp_test(NAME combat_alloc_test SOURCES combat_alloc_test.cc LIBS cadp_envs
             LABELS envs)
 endif()
