@@ -123,6 +123,19 @@ def test_act_in_both_modes_and_attention(trained):
         expect_code(grpc.StatusCode.FAILED_PRECONDITION, run.act, envs)  # must reset first
 
 
+def test_the_cli_renders_what_the_trained_policy_does(trained, tmp_path, capsys):
+    # python -m cadp_client act ... --out: one greedy episode with its frames as a GIF.
+    from cadp_client.__main__ import main
+    server, _, run = trained
+    out = tmp_path / "episode.gif"
+    assert main(["--address", server.address, "act", run.run_id, "--scenario", "combat/3m",
+                 "--seed", "3", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    steps = printed.count("\nstep ") + printed.startswith("step ")
+    assert "wrote %s: %d frames" % (out, steps + 1) in printed
+    assert out.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
 def q_trajectory(run, session, obs_seq, mode):
     out = []
     for t, obs in enumerate(obs_seq):

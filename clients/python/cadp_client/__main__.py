@@ -10,8 +10,9 @@
   watch RUN_ID                    a live progress line until the run finishes
   runs                            list the runs
   eval RUN_ID [--mode both|c|d] [--episodes K] [--json]
-  act RUN_ID --scenario S [--mode c|d] [--seed S]
-                                  play one episode with the run's policy, step by step
+  act RUN_ID --scenario S [--mode c|d] [--seed S] [--out episode.gif]
+                                  play one episode with the run's policy, step by step (and
+                                  render its frames as a GIF)
   attention RUN_ID --scenario S [--mode c|d] [--out attention.png]
                                   confidence matrices [H, N, N] at an episode's first step
   plot RUN_ID [RUN_ID ...] --out curves.png
@@ -174,7 +175,8 @@ def _eval(client: Client, args) -> int:
 
 def _act(client: Client, args) -> int:
     run = client.run(args.run_id)
-    with client.create_environments(args.scenario, seed=args.seed) as envs:
+    with client.create_environments(args.scenario, seed=args.seed,
+                                    record_frames=bool(args.out)) as envs:
         envs.reset()
         total, step, done = 0.0, 0, False
         while not done:
@@ -184,6 +186,14 @@ def _act(client: Client, args) -> int:
             print("step %d actions %s reward %.3f" % (step, r.actions[0].tolist(), r.batch.reward[0]))
             done = bool(r.batch.done[0])
         print("return %.3f battle_won %s" % (total, r.batch.info[0]["battle_won"]))
+        if args.out:
+            # What the trained policy does, frame by frame (docs/environments.md, "Exploits
+            # closed": watch it before believing a win rate).
+            from cadp_client import plot
+            frames = envs.frames()
+            plot.render_episode(frames, args.out, fps=4,
+                                title="%s %s (%s)" % (args.scenario, args.run_id, args.mode))
+            print("wrote %s: %d frames" % (args.out, len(frames)))
     return 0
 
 
@@ -267,8 +277,8 @@ def main(argv=None) -> int:
         p.add_argument("--scenario", required=True)
         p.add_argument("--mode", choices=["c", "d"], default=default_mode)
         p.add_argument("--seed", type=int, default=0)
-        if name == "attention":
-            p.add_argument("--out", default="")
+        p.add_argument("--out", default="",
+                       help="attention: a PNG of the matrices; act: an animated GIF of the episode")
         p.set_defaults(run=fn)
     p = sub.add_parser("plot", help="learning curves of runs")
     p.add_argument("run_ids", nargs="+")
