@@ -62,6 +62,7 @@ CombatEnv::CombatEnv(const CombatScenario& scenario, const CombatOptions& option
   alive_at_start_.assign(n_units_, 1);
   bodies_.resize(n_units_);
   intents_.resize(n_units_);
+  recent_victims_.reserve(n_units_);
   std::fill(std::begin(ally_type_index_), std::end(ally_type_index_), int8_t{-1});
   std::fill(std::begin(enemy_type_index_), std::end(enemy_type_index_), int8_t{-1});
   for (size_t i = 0; i < scenario_.ally_type_order.size(); ++i) {
@@ -765,12 +766,11 @@ int CombatEnv::AttackerToAnswer(int index) const {
     return Dist(u.x, u.y, units_[a].x, units_[a].y) <= sight;
   };
   if (u.since_damage <= kAnswerSeconds && usable(u.last_attacker)) return u.last_attacker;
-  const int first = u.ally ? 0 : n_agents_, last = u.ally ? n_agents_ : n_units_;
   int best = -1;
   float best_d = 1e30f;
-  for (int i = first; i < last; ++i) {
+  for (int i : recent_victims_) {  // the AI side's units hit within kAnswerSeconds
     const Unit& f = units_[i];
-    if (i == index || !f.alive || f.since_damage > kAnswerSeconds) continue;
+    if (i == index || !f.alive || f.ally != u.ally) continue;
     if (Dist(u.x, u.y, f.x, f.y) > sight || !usable(f.last_attacker)) continue;
     const Unit& a = units_[f.last_attacker];
     const float d = Dist(u.x, u.y, a.x, a.y);
@@ -940,6 +940,13 @@ void CombatEnv::Tick() {
   // from the state at the tick's start; then all shots land, then all units move. (When the
   // agents moved and fired first, a marine stepping out of range was never shot by an enemy that
   // had it in range.)
+  recent_victims_.clear();
+  for (int i = n_agents_; i < n_units_; ++i) {
+    const Unit& u = units_[i];
+    if (u.alive && u.since_damage <= kAnswerSeconds && u.last_attacker >= 0) {
+      recent_victims_.push_back(i);
+    }
+  }
   for (int i = n_agents_; i < n_units_; ++i) {
     if (units_[i].alive) EnemyAi(i);
   }

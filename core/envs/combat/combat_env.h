@@ -224,7 +224,8 @@ class CombatEnv final : public Environment {
   std::vector<int32_t> last_actions_;  // per agent, -1 before the first step
   std::vector<uint8_t> alive_at_start_;
   std::vector<Body> bodies_;      // scratch for ResolveOverlaps
-  std::vector<Intent> intents_;  // scratch for Tick
+  std::vector<Intent> intents_;     // scratch for Tick
+  std::vector<int> recent_victims_;  // scratch for Tick: AI units hit within the answer window
   float attack_point_x_ = 0, attack_point_y_ = 0;
   int ticks_ = 0;
   mutable std::vector<FlowField> fields_;
