@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <set>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -74,10 +75,22 @@ absl::StatusOr<std::shared_ptr<Run>> RunManager::Create(
         "scenario: a run needs one (config.scenario or overrides {\"scenario\": ...})");
   }
   RETURN_IF_ERROR(FindScenario(scenario).status());
-  ASSIGN_OR_RETURN(RunConfig config, PresetConfig(preset.empty() ? "qmix_cadp" : preset, scenario));
+  ASSIGN_OR_RETURN(const RunConfig preset_config,
+                   PresetConfig(preset.empty() ? "qmix_cadp" : preset, scenario));
+  RunConfig config = preset_config;
   RETURN_IF_ERROR(ApplyRunConfigJson(&config, partial));
+  std::set<std::string> set_paths = RunConfigJsonPaths(partial);
   for (const auto& [path, value] : overrides) {
     RETURN_IF_ERROR(SetRunConfigField(&config, path, value));
+    set_paths.insert(path);
+  }
+  // The same resolution as cadp-train's: a shortened t_max scales T and the epsilon anneal the
+  // caller left to the preset (the run's config, returned and stored, holds the result).
+  const std::vector<RescaledField> rescaled =
+      ResolveScheduleForTMax(preset_config, set_paths, &config);
+  if (!rescaled.empty()) {
+    CADP_LOG(INFO) << "CreateRun: t_max " << config.t_max << " rescaled "
+                   << DescribeRescaledFields(rescaled, preset_config);
   }
   RETURN_IF_ERROR(ValidateRunConfig(config));
   std::string id;

@@ -2,10 +2,17 @@
 //
 //   cadp-train --preset qmix_cadp --scenario combat/3m --seed 1 [--t_max N]
 //              [--set a.b=v ...] [--config run.json] [--data_dir DIR] [--run_id ID]
+//   cadp-train --resume --data_dir DIR --run_id ID
+//   cadp-train --preset ... --dry_run        (the resolved config as JSON; no run)
 //
-// Prints one progress line per log interval and writes the run directory
-// <data_dir>/runs/<run_id>/ (config.json, status.json, metrics.jsonl, checkpoints/). SIGINT or
-// SIGTERM pause the run with a checkpoint and exit 0.
+// Prints the resolved schedule (a shortened t_max rescales pruning.start_t_env and the epsilon
+// anneal the caller left to the preset: ResolveScheduleForTMax), then one progress line per log
+// interval, and writes the run directory <data_dir>/runs/<run_id>/ (config.json, status.json,
+// metrics.jsonl, checkpoints/). SIGINT or SIGTERM pause the run with a checkpoint and exit 0.
+// --resume continues the run stored there from its newest checkpoint (bit-exactly when the
+// checkpoints carry the replay buffer: checkpoint.include_replay) with the config in its
+// config.json; the other config flags are then ignored. A run that was killed before its first
+// checkpoint starts again from t_env 0; a finished one is reported and left alone.
 #include <signal.h>
 
 #include <atomic>
@@ -14,6 +21,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -37,6 +46,12 @@ ABSL_FLAG(std::vector<std::string>, set, {}, "Comma-separated PATH=VALUE overrid
 ABSL_FLAG(std::string, config, "", "A JSON file of config fields, applied before --set");
 ABSL_FLAG(std::string, data_dir, "./var/cadp", "Data directory (runs are under runs/)");
 ABSL_FLAG(std::string, run_id, "", "Run id (default: <preset>-<scenario>-s<seed>-<time>)");
+ABSL_FLAG(bool, resume, false,
+          "Continue the run <data_dir>/runs/<run_id> from its newest checkpoint instead of "
+          "creating one");
+ABSL_FLAG(bool, dry_run, false,
+          "Print the resolved config, the preset's and what resolution rescaled as one JSON "
+          "object ({\"config\", \"preset_config\", \"rescaled\"}) and exit without a run");
 ABSL_FLAG(std::string, log_level, "warning", "debug, info, warning or error");
 
 namespace {
@@ -66,57 +81,119 @@ int main(int argc, char** argv) {
   if (auto level = cadp::ParseLogSeverity(absl::GetFlag(FLAGS_log_level)); level.ok()) {
     cadp::SetLogLevel(*level);
   }
-  auto config = cadp::PresetConfig(absl::GetFlag(FLAGS_preset), absl::GetFlag(FLAGS_scenario));
-  if (!config.ok()) return Fail(config.status());
-  config->seed = absl::GetFlag(FLAGS_seed);
-  if (!absl::GetFlag(FLAGS_config).empty()) {
-    std::ifstream in(absl::GetFlag(FLAGS_config));
-    std::stringstream text;
-    text << in.rdbuf();
-    if (!in) return Fail(absl::NotFoundError("cannot read " + absl::GetFlag(FLAGS_config)));
-    auto json = cadp::Json::Parse(text.str());
-    if (!json.ok()) return Fail(json.status());
-    if (auto st = cadp::ApplyRunConfigJson(&*config, *json); !st.ok()) return Fail(st);
-  }
-  if (absl::GetFlag(FLAGS_t_max) > 0) config->t_max = absl::GetFlag(FLAGS_t_max);
-  for (const std::string& assignment : absl::GetFlag(FLAGS_set)) {
-    if (auto st = cadp::ApplyRunConfigOverride(&*config, assignment); !st.ok()) return Fail(st);
-  }
+  std::unique_ptr<cadp::Run> run;
   std::string run_id = absl::GetFlag(FLAGS_run_id);
-  if (run_id.empty()) {
-    std::string scenario = config->scenario;
-    for (char& c : scenario) {
-      if (c == '/') c = '-';
+  if (absl::GetFlag(FLAGS_resume)) {
+    if (run_id.empty()) {
+      return Fail(absl::InvalidArgumentError("--resume needs --run_id (and --data_dir)"));
     }
-    run_id = absl::StrCat(absl::GetFlag(FLAGS_preset), "-", scenario, "-s", config->seed, "-",
-                          absl::FormatTime("%Y%m%d-%H%M%S", absl::Now(), absl::UTCTimeZone()));
+    const std::string run_dir =
+        (std::filesystem::path(absl::GetFlag(FLAGS_data_dir)) / "runs" / run_id).string();
+    auto opened = cadp::Run::Open(run_id, run_dir);
+    if (!opened.ok()) return Fail(opened.status());
+    run = *std::move(opened);
+    const cadp::RunStatus s = run->status();
+    std::cout << "run " << run_id << " in " << run_dir << " (" << run->config().scenario
+              << ", t_max " << run->config().t_max << ") " << cadp::RunStateName(s.state)
+              << " at t_env " << s.t_env << std::endl;
+    if (s.state != cadp::RunState::kCreated && s.state != cadp::RunState::kPaused) {
+      return s.state == cadp::RunState::kFailed ? 1 : 0;  // finished: nothing to continue
+    }
+  } else {
+    auto preset = cadp::PresetConfig(absl::GetFlag(FLAGS_preset), absl::GetFlag(FLAGS_scenario));
+    if (!preset.ok()) return Fail(preset.status());
+    cadp::RunConfig config = *preset;
+    config.seed = absl::GetFlag(FLAGS_seed);
+    // Every path the caller chose, in any layer: resolution leaves those alone.
+    std::set<std::string> set_paths;
+    if (!absl::GetFlag(FLAGS_config).empty()) {
+      std::ifstream in(absl::GetFlag(FLAGS_config));
+      std::stringstream text;
+      text << in.rdbuf();
+      if (!in) return Fail(absl::NotFoundError("cannot read " + absl::GetFlag(FLAGS_config)));
+      auto json = cadp::Json::Parse(text.str());
+      if (!json.ok()) return Fail(json.status());
+      if (auto st = cadp::ApplyRunConfigJson(&config, *json); !st.ok()) return Fail(st);
+      set_paths = cadp::RunConfigJsonPaths(*json);
+    }
+    if (absl::GetFlag(FLAGS_t_max) > 0) {
+      config.t_max = absl::GetFlag(FLAGS_t_max);
+      set_paths.insert("t_max");
+    }
+    for (const std::string& assignment : absl::GetFlag(FLAGS_set)) {
+      if (auto st = cadp::ApplyRunConfigOverride(&config, assignment); !st.ok()) return Fail(st);
+      set_paths.insert(assignment.substr(0, assignment.find('=')));
+    }
+    const std::vector<cadp::RescaledField> rescaled =
+        cadp::ResolveScheduleForTMax(*preset, set_paths, &config);
+    if (absl::GetFlag(FLAGS_dry_run)) {
+      // What a run of these flags would use (bench/campaign.py records the preset's t_max from
+      // it, for the report's evaluation window).
+      if (auto st = cadp::ValidateRunConfig(config); !st.ok()) return Fail(st);
+      cadp::Json fields = cadp::Json::Array();
+      for (const cadp::RescaledField& f : rescaled) {
+        fields.Append(cadp::Json::Object(
+            {{"path", f.path}, {"preset_value", f.preset_value}, {"value", f.value}}));
+      }
+      std::cout << cadp::Json::Object({{"config", cadp::RunConfigToJson(config)},
+                                       {"preset_config", cadp::RunConfigToJson(*preset)},
+                                       {"rescaled", fields}})
+                       .Dump()
+                << std::endl;
+      return 0;
+    }
+    if (run_id.empty()) {
+      std::string scenario = config.scenario;
+      for (char& c : scenario) {
+        if (c == '/') c = '-';
+      }
+      run_id = absl::StrCat(absl::GetFlag(FLAGS_preset), "-", scenario, "-s", config.seed, "-",
+                            absl::FormatTime("%Y%m%d-%H%M%S", absl::Now(), absl::UTCTimeZone()));
+    }
+    const std::string run_dir =
+        (std::filesystem::path(absl::GetFlag(FLAGS_data_dir)) / "runs" / run_id).string();
+    auto created = cadp::Run::Create(run_id, config, run_dir, absl::GetFlag(FLAGS_preset));
+    if (!created.ok()) return Fail(created.status());
+    run = *std::move(created);
+    std::cout << "run " << run_id << " in " << run_dir << " (" << config.scenario << ", t_max "
+              << config.t_max << ")" << std::endl;
+    // The schedule the run uses, whether the preset's or rescaled (config.json stores the same).
+    std::cout << "schedule: pruning.start_t_env=" << config.pruning.start_t_env
+              << " exploration.epsilon_anneal_t_env=" << config.exploration.epsilon_anneal_t_env
+              << (rescaled.empty() ? std::string(" (as set)")
+                                   : " (rescaled to t_max " + std::to_string(config.t_max) + ": " +
+                                         cadp::DescribeRescaledFields(rescaled, *preset) + ")")
+              << std::endl;
   }
-  const std::string run_dir =
-      (std::filesystem::path(absl::GetFlag(FLAGS_data_dir)) / "runs" / run_id).string();
-  auto run = cadp::Run::Create(run_id, *config, run_dir, absl::GetFlag(FLAGS_preset));
-  if (!run.ok()) return Fail(run.status());
+  const cadp::RunConfig& config = run->config();
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  std::cout << "run " << run_id << " in " << run_dir << " (" << config->scenario << ", t_max "
-            << config->t_max << ")" << std::endl;
-  if (auto st = (*run)->Start(); !st.ok()) return Fail(st);
+  // Only this process's events are printed (a resumed run's log holds its earlier ones), and the
+  // ETA counts the steps made since this process started.
+  int64_t next_event = run->NextEventSequence();
+  const int64_t t_start = run->status().t_env;
+  {
+    const cadp::RunState state = run->status().state;
+    if (auto st = state == cadp::RunState::kPaused ? run->Resume() : run->Start(); !st.ok()) {
+      return Fail(st);
+    }
+  }
 
   const absl::Time start = absl::Now();
-  int64_t next_event = 0;
   bool finished = false;
   while (!finished) {
     if (g_interrupted.load()) {
       std::cout << "interrupted: pausing with a checkpoint" << std::endl;
-      (*run)->Pause().IgnoreError();
+      run->Pause().IgnoreError();
       break;
     }
-    for (const cadp::RunEvent& e : (*run)->Events(next_event, absl::Milliseconds(200), &finished)) {
+    for (const cadp::RunEvent& e : run->Events(next_event, absl::Milliseconds(200), &finished)) {
       next_event = e.sequence + 1;
       if (e.kind == cadp::RunEvent::Kind::kProgress) {
         const cadp::Json& r = e.data;
         const double t = r["t_env"].number();
         const double elapsed = absl::ToDoubleSeconds(absl::Now() - start);
-        const double eta = t > 0 ? elapsed * (config->t_max - t) / t : 0;
+        const double eta = t > t_start ? elapsed * (config.t_max - t) / (t - t_start) : 0;
         std::string test;
         if (r["test_c_battle_won_mean"].type() == cadp::Json::Type::kNumber) {
           test = absl::StrFormat(" test_won C=%.3f D=%.3f", r["test_c_battle_won_mean"].number(),
@@ -141,8 +218,8 @@ int main(int argc, char** argv) {
       }
     }
   }
-  (*run)->Wait();
-  const cadp::RunStatus s = (*run)->status();
+  run->Wait();
+  const cadp::RunStatus s = run->status();
   std::cout << "run " << run_id << " " << cadp::RunStateName(s.state) << " at t_env " << s.t_env
             << " after " << absl::FormatDuration(absl::Trunc(absl::Now() - start, absl::Seconds(1)))
             << std::endl;

@@ -9,6 +9,7 @@
 
 #include <unistd.h>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -28,6 +29,9 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr int64_t kCheckpointFormat = 1;
+// Checkpoint entries of the evaluation fields not yet logged (absent in older checkpoints, which
+// then restore without them, as before).
+constexpr char kWindowTestPrefix[] = "window.test.";
 // Seeds of the evaluation environments, apart from the training environments' seed + i.
 constexpr uint64_t kTestSeedOffset = 100000;
 constexpr uint64_t kEvaluateSeedOffset = 200000;
@@ -739,6 +743,15 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
   a.PutDouble("window.q_taken", window_.q_taken);
   a.PutDouble("window.target", window_.target);
   a.PutDouble("window.self_conf", window_.self_conf);
+  // An evaluation that ran since the last log point goes into the next record; without it a run
+  // restored from a checkpoint written in between would log that record without its test fields.
+  // Named "window.test.<NN>.<key>": the archive sorts its names, and the index keeps the
+  // record's key order, so the restored run writes the very same line.
+  const Json::Members& pending = window_.test.members();
+  for (size_t i = 0; i < pending.size(); ++i) {
+    a.PutDouble(absl::StrFormat("%s%02d.%s", kWindowTestPrefix, i, pending[i].first),
+                pending[i].second.number());
+  }
   PutRng(&a, "rng.sample", sample_rng_.state());
   PutRng(&a, "rng.explore", explore_rng_.state());
   PutRng(&a, "rng.test", test_rng_.state());
@@ -817,6 +830,13 @@ absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
   ASSIGN_OR_RETURN(window_.q_taken, a.GetDouble("window.q_taken"));
   ASSIGN_OR_RETURN(window_.target, a.GetDouble("window.target"));
   ASSIGN_OR_RETURN(window_.self_conf, a.GetDouble("window.self_conf"));
+  for (const auto& [name, entry] : a.entries()) {
+    if (!absl::StartsWith(name, kWindowTestPrefix)) continue;
+    if (!window_.test.is_object()) window_.test = Json::Object();
+    ASSIGN_OR_RETURN(double value, a.GetDouble(name));
+    const std::string indexed = name.substr(std::string(kWindowTestPrefix).size());
+    window_.test.Set(indexed.substr(indexed.find('.') + 1), value);  // in index order
+  }
   ASSIGN_OR_RETURN(auto sample, GetRng(a, "rng.sample"));
   ASSIGN_OR_RETURN(auto explore, GetRng(a, "rng.explore"));
   ASSIGN_OR_RETURN(auto test, GetRng(a, "rng.test"));

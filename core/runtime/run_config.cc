@@ -278,6 +278,64 @@ std::vector<std::string> RunConfigFieldPaths() {
   return out;
 }
 
+std::vector<std::string> BudgetScaledFieldPaths() {
+  return {"pruning.start_t_env", "exploration.epsilon_anneal_t_env"};
+}
+
+std::vector<RescaledField> ResolveScheduleForTMax(const RunConfig& preset,
+                                                  const std::set<std::string>& set_paths,
+                                                  RunConfig* config) {
+  std::vector<RescaledField> out;
+  if (preset.t_max <= 0 || config->t_max >= preset.t_max) return out;
+  // The ratio in long double: 4.05M * 3M would not overflow int64, but the product of two
+  // caller-chosen values might.
+  const long double ratio =
+      static_cast<long double>(config->t_max) / static_cast<long double>(preset.t_max);
+  const std::pair<const char*, std::pair<int64_t, int64_t*>> fields[] = {
+      {"pruning.start_t_env", {preset.pruning.start_t_env, &config->pruning.start_t_env}},
+      {"exploration.epsilon_anneal_t_env",
+       {preset.exploration.epsilon_anneal_t_env, &config->exploration.epsilon_anneal_t_env}},
+  };
+  for (const auto& [path, values] : fields) {
+    const auto& [preset_value, value] = values;
+    if (set_paths.count(path) > 0) continue;
+    const int64_t scaled = std::llround(static_cast<long double>(preset_value) * ratio);
+    if (scaled == *value) continue;
+    out.push_back({path, preset_value, scaled});
+    *value = scaled;
+  }
+  return out;
+}
+
+namespace {
+void CollectJsonPaths(const Json& json, const std::string& prefix, std::set<std::string>* out) {
+  for (const auto& [key, value] : json.members()) {
+    const std::string path = prefix.empty() ? key : absl::StrCat(prefix, ".", key);
+    if (value.is_object()) {
+      CollectJsonPaths(value, path, out);
+    } else if (!value.is_null()) {
+      out->insert(path);
+    }
+  }
+}
+}  // namespace
+
+std::set<std::string> RunConfigJsonPaths(const Json& json) {
+  std::set<std::string> out;
+  if (json.is_object()) CollectJsonPaths(json, "", &out);
+  return out;
+}
+
+std::string DescribeRescaledFields(const std::vector<RescaledField>& fields,
+                                   const RunConfig& preset) {
+  std::vector<std::string> parts;
+  for (const RescaledField& f : fields) {
+    parts.push_back(absl::StrCat(f.path, "=", f.value, " (preset ", f.preset_value, " at t_max ",
+                                 preset.t_max, ")"));
+  }
+  return absl::StrJoin(parts, ", ");
+}
+
 absl::Status ValidateRunConfig(const RunConfig& c) {
   const auto bad = [](absl::string_view path, absl::string_view rule) {
     return absl::InvalidArgumentError(absl::StrCat(path, " ", rule));

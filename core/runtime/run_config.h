@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -85,6 +86,45 @@ absl::Status ValidateRunConfig(const RunConfig& config);
 
 // All field paths, in declaration order (env_options.* excluded).
 std::vector<std::string> RunConfigFieldPaths();
+
+// One schedule field that resolution rescaled to a shortened t_max.
+struct RescaledField {
+  std::string path;      // "pruning.start_t_env" or "exploration.epsilon_anneal_t_env"
+  int64_t preset_value;  // the preset's value, meant for the preset's t_max
+  int64_t value;         // the value the run uses
+};
+
+// The schedule fields that belong to a budget: the paper's T (pruning.start_t_env) and the
+// epsilon anneal, both set by a preset for its own t_max.
+std::vector<std::string> BudgetScaledFieldPaths();
+
+// Resolution of a shortened run (the last step after a preset and the caller's fields are
+// applied, in CreateRun, cadp-train and so bench/campaign.py alike): when `config->t_max` is
+// below `preset.t_max` (the preset's config for the same scenario), each field of
+// BudgetScaledFieldPaths() that is not in `set_paths` (the field paths the caller set
+// explicitly, in any layer) becomes round(preset value * t_max / preset.t_max), so a shortened run
+// still reaches its pruning phase at the same fraction of its budget and explores for the same
+// fraction; otherwise a 40k-step qmix_cadp run on 3m would end before T = 150k and leave CADP(D)
+// untrained. A longer t_max keeps the preset's values: T and the anneal are absolute step counts
+// in PyMARL and in the paper's configs, and a longer run reaches them anyway. Returns what changed
+// (empty when nothing did).
+//
+// Example:
+//   RunConfig preset = *PresetConfig("qmix_cadp", "combat/3m");  // t_max 400k, T 150k
+//   RunConfig c = preset;
+//   c.t_max = 40000;
+//   ResolveScheduleForTMax(preset, {"t_max"}, &c);  // c.pruning.start_t_env == 15000
+std::vector<RescaledField> ResolveScheduleForTMax(const RunConfig& preset,
+                                                  const std::set<std::string>& set_paths,
+                                                  RunConfig* config);
+
+// The field paths a JSON config object sets (its leaves, "agent.hidden_dim"; "env_options.<name>"
+// for scenario options), for ResolveScheduleForTMax's set_paths.
+std::set<std::string> RunConfigJsonPaths(const Json& json);
+
+// "pruning.start_t_env=15000 (preset 150000 at t_max 400000)", one per field, joined by ", ".
+std::string DescribeRescaledFields(const std::vector<RescaledField>& fields,
+                                   const RunConfig& preset);
 
 // Whether the agent exchanges advice (a CADP agent): then runs log C and D evaluations.
 inline bool IsCadp(const RunConfig& config) { return config.agent.kind == AgentKind::kCadp; }

@@ -105,5 +105,78 @@ TEST(PresetsTest, PaperValuesPerScenario) {
   }
 }
 
+// Deliverable 5 of issue 10: a shortened run keeps the preset's schedule in proportion.
+TEST(RunConfigTest, ShortenedTMaxRescalesPruningStartAndEpsilonAnneal) {
+  const RunConfig preset = *PresetConfig("qmix_cadp", "combat/3m");  // t_max 400k, T 150k
+  ASSERT_EQ(preset.t_max, 400000);
+  ASSERT_EQ(preset.pruning.start_t_env, 150000);
+  ASSERT_EQ(preset.exploration.epsilon_anneal_t_env, 50000);
+  RunConfig c = preset;
+  c.t_max = 40000;
+  const std::vector<RescaledField> changed = ResolveScheduleForTMax(preset, {"t_max"}, &c);
+  EXPECT_EQ(c.pruning.start_t_env, 15000);
+  EXPECT_EQ(c.exploration.epsilon_anneal_t_env, 5000);
+  ASSERT_EQ(changed.size(), 2u);
+  EXPECT_EQ(changed[0].path, "pruning.start_t_env");
+  EXPECT_EQ(changed[0].preset_value, 150000);
+  EXPECT_EQ(changed[0].value, 15000);
+  EXPECT_EQ(changed[1].path, "exploration.epsilon_anneal_t_env");
+  EXPECT_EQ(changed[1].value, 5000);
+  EXPECT_EQ(DescribeRescaledFields(changed, preset),
+            "pruning.start_t_env=15000 (preset 150000 at t_max 400000), "
+            "exploration.epsilon_anneal_t_env=5000 (preset 50000 at t_max 400000)");
+  // Rounded to the nearest step, not truncated: 150000 * 7 / 400000 = 2.625.
+  RunConfig odd = preset;
+  odd.t_max = 7;
+  ResolveScheduleForTMax(preset, {}, &odd);
+  EXPECT_EQ(odd.pruning.start_t_env, 3);
+  // The corridor preset's own budget (4.05M, T 3M, anneal 500k) scales by its own t_max.
+  const RunConfig corridor = *PresetConfig("qmix_cadp", "combat/corridor");
+  RunConfig short_corridor = corridor;
+  short_corridor.t_max = 405000;
+  ResolveScheduleForTMax(corridor, {"t_max"}, &short_corridor);
+  EXPECT_EQ(short_corridor.pruning.start_t_env, 300000);
+  EXPECT_EQ(short_corridor.exploration.epsilon_anneal_t_env, 50000);
+}
+
+TEST(RunConfigTest, ExplicitScheduleFieldsAndLongerRunsAreLeftAlone) {
+  const RunConfig preset = *PresetConfig("qmix_cadp", "combat/3m");
+  // A field the caller set keeps the caller's value, even when it equals the preset's.
+  RunConfig c = preset;
+  c.t_max = 40000;
+  c.pruning.start_t_env = 150000;
+  const auto changed = ResolveScheduleForTMax(preset, {"t_max", "pruning.start_t_env"}, &c);
+  EXPECT_EQ(c.pruning.start_t_env, 150000);
+  EXPECT_EQ(c.exploration.epsilon_anneal_t_env, 5000);
+  ASSERT_EQ(changed.size(), 1u);
+  EXPECT_EQ(changed[0].path, "exploration.epsilon_anneal_t_env");
+  // A longer budget keeps the preset's absolute values.
+  RunConfig longer = preset;
+  longer.t_max = 800000;
+  EXPECT_TRUE(ResolveScheduleForTMax(preset, {"t_max"}, &longer).empty());
+  EXPECT_EQ(longer.pruning.start_t_env, 150000);
+  EXPECT_EQ(longer.exploration.epsilon_anneal_t_env, 50000);
+  // The preset's own t_max changes nothing.
+  RunConfig same = preset;
+  EXPECT_TRUE(ResolveScheduleForTMax(preset, {"t_max"}, &same).empty());
+  EXPECT_EQ(same.pruning.start_t_env, 150000);
+}
+
+TEST(RunConfigTest, JsonPathsNameEveryLeaf) {
+  const auto paths = RunConfigJsonPaths(*Json::Parse(
+      R"({"t_max": 5, "pruning": {"start_t_env": "7", "alpha": 1}, "env_options": {"a": "b"},
+          "agent": {}, "seed": null})"));
+  EXPECT_EQ(paths, (std::set<std::string>{"t_max", "pruning.start_t_env", "pruning.alpha",
+                                          "env_options.a"}));
+  // A JSON config that sets pruning.start_t_env protects it from rescaling.
+  const RunConfig preset = *PresetConfig("qmix_cadp", "combat/3m");
+  RunConfig c = preset;
+  const Json partial = *Json::Parse(R"({"t_max": 40000, "pruning": {"start_t_env": 30000}})");
+  ASSERT_TRUE(ApplyRunConfigJson(&c, partial).ok());
+  ResolveScheduleForTMax(preset, RunConfigJsonPaths(partial), &c);
+  EXPECT_EQ(c.pruning.start_t_env, 30000);
+  EXPECT_EQ(c.exploration.epsilon_anneal_t_env, 5000);
+}
+
 }  // namespace
 }  // namespace cadp

@@ -311,3 +311,66 @@ TEST(RunTest, BadConfigIsRejected) {
 
 }  // namespace
 }  // namespace cadp
+
+namespace cadp {
+namespace {
+
+// Issue 10's campaign resume: an evaluation logged with a later record (test_interval and
+// log_interval_t_env differ, as in every preset) survives a checkpoint written in between, so the
+// continued run's records equal the uninterrupted run's in every key but the wall-clock rates.
+TEST(RunTest, RestoreKeepsAnEvaluationNotYetLogged) {
+  RunConfig c = SmallConfig(1600);
+  c.checkpoint.include_replay = true;
+  c.evaluation.test_interval = 300;
+  c.log_interval_t_env = 250;
+  c.checkpoint.interval_t_env = 100;
+  const std::string dir_a = TempDir("pending_a"), dir_b = TempDir("pending_b");
+  auto a = Run::Create("a", c, dir_a, "qmix_cadp");
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE((*a)->Start().ok());
+  ASSERT_TRUE((*a)->Wait(absl::Minutes(5)));
+  ASSERT_EQ((*a)->status().state, RunState::kCompleted) << (*a)->status().error;
+  // The first checkpoint that lies between an evaluation and the record that carries it, with no
+  // other evaluation in between to replace it (found from the run's event log, so the test does
+  // not depend on episode lengths).
+  bool finished = false;
+  const std::vector<RunEvent> events = (*a)->Events(0, absl::Seconds(1), &finished);
+  int64_t restore_t = 0;
+  bool pending = false;  // an evaluation not yet logged
+  for (size_t i = 0; i < events.size() && restore_t == 0; ++i) {
+    const RunEvent& e = events[i];
+    if (e.kind == RunEvent::Kind::kEvaluation) pending = true;
+    if (e.kind == RunEvent::Kind::kProgress) pending = false;
+    if (e.kind != RunEvent::Kind::kCheckpoint || !pending || e.t_env >= c.t_max) continue;
+    for (size_t j = i + 1; j < events.size(); ++j) {
+      if (events[j].kind == RunEvent::Kind::kEvaluation) break;
+      if (events[j].kind == RunEvent::Kind::kProgress) {
+        restore_t = e.t_env;
+        break;
+      }
+    }
+  }
+  ASSERT_GT(restore_t, 0) << "no checkpoint fell between an evaluation and its record";
+  fs::copy(dir_a, dir_b, fs::copy_options::recursive);
+  auto b = Run::Open("b", dir_b);
+  ASSERT_TRUE(b.ok()) << b.status();
+  ASSERT_TRUE((*b)->Restore(restore_t).ok());
+  ASSERT_TRUE((*b)->Resume().ok());
+  ASSERT_TRUE((*b)->Wait(absl::Minutes(5)));
+  ASSERT_EQ((*b)->status().state, RunState::kCompleted);
+  const std::vector<Json> ma = (*a)->Metrics(restore_t + 1), mb = (*b)->Metrics(restore_t + 1);
+  ASSERT_EQ(ma.size(), mb.size());
+  ASSERT_FALSE(ma.empty());
+  EXPECT_FALSE(ma[0]["test_c_battle_won_mean"].is_null());  // the pending evaluation's record
+  for (size_t i = 0; i < ma.size(); ++i) {
+    Json ra = ma[i], rb = mb[i];
+    for (const char* wall_clock : {"env_steps_per_s", "learner_steps_per_s"}) {
+      ra.Set(wall_clock, 0.0);
+      rb.Set(wall_clock, 0.0);
+    }
+    EXPECT_EQ(ra.Dump(), rb.Dump()) << "record " << i;
+  }
+}
+
+}  // namespace
+}  // namespace cadp
