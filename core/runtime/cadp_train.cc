@@ -32,6 +32,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
 #include "core/runtime/presets.h"
 #include "core/runtime/run.h"
@@ -66,6 +67,29 @@ std::string Field(const cadp::Json& r, const char* key, int digits) {
   return absl::StrFormat("%.*g", digits, v.number());
 }
 
+// Every --set of the command line, in order. absl keeps only the last occurrence of a repeated
+// flag, so `--set a=1 --set b=2` would silently drop a=1; the values are read from argv here
+// (both `--set X` and `--set=X`, comma-separated lists split as absl's vector flags do).
+std::vector<std::string> SetAssignments(int argc, char** argv) {
+  std::vector<std::string> out;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--") break;
+    std::string value;
+    if ((arg == "--set" || arg == "-set") && i + 1 < argc) {
+      value = argv[++i];
+    } else if (arg.rfind("--set=", 0) == 0 || arg.rfind("-set=", 0) == 0) {
+      value = arg.substr(arg.find('=') + 1);
+    } else {
+      continue;
+    }
+    for (absl::string_view part : absl::StrSplit(value, ',', absl::SkipEmpty())) {
+      out.emplace_back(part);
+    }
+  }
+  return out;
+}
+
 int Fail(const absl::Status& st) {
   std::cerr << "cadp-train: " << absl::StatusCodeToString(st.code()) << ": " << st.message()
             << "\n";
@@ -77,6 +101,7 @@ int Fail(const absl::Status& st) {
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "cadp-train --preset qmix_cadp --scenario combat/3m --seed 1 [--t_max N] [--set a.b=v]");
+  const std::vector<std::string> assignments = SetAssignments(argc, argv);
   absl::ParseCommandLine(argc, argv);
   if (auto level = cadp::ParseLogSeverity(absl::GetFlag(FLAGS_log_level)); level.ok()) {
     cadp::SetLogLevel(*level);
@@ -120,7 +145,7 @@ int main(int argc, char** argv) {
       config.t_max = absl::GetFlag(FLAGS_t_max);
       set_paths.insert("t_max");
     }
-    for (const std::string& assignment : absl::GetFlag(FLAGS_set)) {
+    for (const std::string& assignment : assignments) {
       if (auto st = cadp::ApplyRunConfigOverride(&config, assignment); !st.ok()) return Fail(st);
       set_paths.insert(assignment.substr(0, assignment.find('=')));
     }
