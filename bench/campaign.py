@@ -1,0 +1,746 @@
+#!/usr/bin/env python3
+"""A training campaign: presets x scenarios x seeds run by build/bin/cadp-train, N at a time,
+that survives interruptions (a killed process, a machine restart) and continues bit-exactly.
+
+    /usr/bin/python3 bench/campaign.py start bench/campaigns/3m_kill_resume.json
+    /usr/bin/python3 bench/campaign.py status 3m-kill-resume
+    /usr/bin/python3 bench/campaign.py resume 3m-kill-resume      # after any interruption
+    /usr/bin/python3 bench/campaign.py report                     # docs/results.md and PNGs
+
+A manifest is a JSON object:
+
+    {"name": "3m-kill-resume",            the campaign's name (its folder, its results)
+     "presets": ["qmix_cadp", "qmix"],
+     "scenarios": ["combat/3m"],
+     "seeds": [1, 2],
+     "t_max": 4000,                        optional: a shortened budget (cadp-train --t_max)
+     "set": {"learner.batch_size": 4},     optional: field overrides for every run
+     "scenario_set": {"combat/3m": {...}}, optional: overrides for one scenario's runs
+     "checkpoint_interval_t_env": 50000,   optional: default t_max / 20, at least 1000
+     "jobs": 2}                            optional: runs at a time (default: see --jobs)
+
+The campaign lives in DATA/<name>/ (DATA: --data_root, default ~/.cache/cadp-campaigns, outside
+the checkout): campaign.json (the manifest, the commit, the CPU, notes), src/ and build/ (the
+commit's sources, from `git archive`, and its own Release build of cadp-train, so rebuilding the
+checkout's build/ never changes a campaign under way), runs/<run_id>/ (cadp-train's run folders)
+and logs/. `--bin_dir DIR` uses existing binaries instead of a build of the campaign's own (tests
+do this with the checkout's build/bin); the campaign then records that it did.
+
+Every run checkpoints with its replay buffer (checkpoint.include_replay, every
+checkpoint_interval_t_env steps, the newest one kept), so `resume` continues each unfinished run
+from its newest checkpoint bit-exactly: the same binary, the same single learner thread, the same
+RNG states and buffer. Runs go under `nice -n 19` so builds and tests keep priority. When the CPU
+flags differ from the recorded ones (-march=native code rounds differently elsewhere), `resume`
+rebuilds the campaign's binaries and notes a non-bit-exact resume in campaign.json and in each
+affected run's notes. When a run completes, its checkpoint keeps the weights but loses the replay
+buffer, and its config.json and metrics.jsonl (with run.json: preset, seed, commit, notes) are
+copied to docs/results/runs/<name>/<run_id>/ of the checkout; `report` builds docs/results.md's
+tables and the learning-curve PNGs from those copies alone, so it works on a fresh clone.
+
+The paper's metric: the mean test win rate over the evaluations with t_env in
+[t_max - W, t_max], mean +- std over seeds. W is 100k steps for the preset's own budget; a run
+whose t_max was shortened below the preset's uses the same fraction of its budget,
+W = 100k * t_max / preset t_max (resolution rescales the pruning start and the epsilon anneal by
+the same factor, core/runtime/run_config.h), so a shortened run is judged over the same part of
+its schedule.
+"""
+import argparse
+import copy
+import datetime
+import hashlib
+import json
+import math
+import os
+import shutil
+import signal
+import statistics
+import struct
+import subprocess
+import sys
+import time
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
+DEFAULT_DATA_ROOT = os.path.join(os.path.expanduser("~"), ".cache", "cadp-campaigns")
+DEFAULT_RESULTS = os.path.join(ROOT, "docs", "results", "runs")
+BEGIN, END = "<!-- campaign_report:begin -->", "<!-- campaign_report:end -->"
+# The paper's window (mean test win rate over the evaluations in [t_max - 100k, t_max]).
+PAPER_WINDOW_T_ENV = 100000
+# metrics.jsonl keys that measure wall-clock speed, not training: they differ between an
+# interrupted and an uninterrupted run and are left out of every bit-exactness comparison.
+WALL_CLOCK_KEYS = ("env_steps_per_s", "learner_steps_per_s")
+BACKBONES = {"MIXER_KIND_QMIX": "QMIX", "MIXER_KIND_VDN": "VDN", "MIXER_KIND_QPLEX": "QPLEX",
+             "MIXER_KIND_NONE": "IQL"}
+
+
+def now():
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def read_json(path, default=None):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return default
+
+
+def write_json(path, value):
+    """Writes through a temporary file and a rename: a kill leaves the old file or the new one."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(value, f, indent=2, sort_keys=True)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_metrics(path):
+    """The records of a metrics.jsonl; a line torn by a kill (the last one) is skipped."""
+    out = []
+    try:
+        with open(path) as f:
+            for line in f:
+                try:
+                    out.append(json.loads(line))
+                except ValueError:
+                    pass
+    except OSError:
+        pass
+    return out
+
+
+def cpu_fingerprint():
+    """The CPU's model and feature flags: binaries built with -march=native belong to them."""
+    model, flags = "", ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key == "model name" and not model:
+                    model = value.strip()
+                elif key == "flags" and not flags:
+                    flags = " ".join(sorted(value.split()))
+    except OSError:
+        pass
+    return {"model": model, "flags_sha256": hashlib.sha256(flags.encode()).hexdigest()[:16]}
+
+
+def run_id_of(preset, scenario, seed):
+    return "%s-%s-s%d" % (preset, scenario.replace("/", "-"), seed)
+
+
+# --- the campaign folder --------------------------------------------------------------------
+
+
+class Campaign:
+    """DATA/<name>/: campaign.json plus the runs. Not safe for two runners at once: `start` and
+    `resume` refuse while runner.pid names a live process."""
+
+    def __init__(self, data_root, name):
+        self.name = name
+        self.dir = os.path.join(data_root, name)
+        self.path = os.path.join(self.dir, "campaign.json")
+        self.state = read_json(self.path)
+
+    def exists(self):
+        return self.state is not None
+
+    def save(self):
+        write_json(self.path, self.state)
+
+    def run_dir(self, run_id):
+        return os.path.join(self.dir, "runs", run_id)
+
+    def bin_dir(self):
+        return self.state["bin_dir"] or os.path.join(self.dir, "build", "bin")
+
+    def note(self, text, run_ids=()):
+        """A line in campaign.json's notes and in each named run's notes (copied to results)."""
+        self.state.setdefault("notes", []).append({"at": now(), "note": text})
+        for run_id in run_ids:
+            self.state["runs"][run_id].setdefault("notes", []).append({"at": now(), "note": text})
+        self.save()
+
+
+def expand_manifest(manifest):
+    """The runs of a manifest, in order: scenario, preset, seed."""
+    runs = []
+    for scenario in manifest["scenarios"]:
+        for preset in manifest["presets"]:
+            for seed in manifest["seeds"]:
+                overrides = dict(manifest.get("set", {}))
+                overrides.update(manifest.get("scenario_set", {}).get(scenario, {}))
+                runs.append({"run_id": run_id_of(preset, scenario, int(seed)), "preset": preset,
+                             "scenario": scenario, "seed": int(seed), "overrides": overrides})
+    return runs
+
+
+def train_command(campaign, run):
+    """The cadp-train command of a run: create it, or continue it when its folder holds one."""
+    train = os.path.join(campaign.bin_dir(), "cadp-train")
+    base = ["nice", "-n", str(campaign.state["nice"]), train,
+            "--data_dir", campaign.dir, "--run_id", run["run_id"]]
+    if os.path.exists(os.path.join(campaign.run_dir(run["run_id"]), "config.json")):
+        return base + ["--resume"]
+    return base + create_flags(campaign.state["manifest"], run)
+
+
+def create_flags(manifest, run):
+    flags = ["--preset", run["preset"], "--scenario", run["scenario"], "--seed", str(run["seed"])]
+    if manifest.get("t_max"):
+        flags += ["--t_max", str(int(manifest["t_max"]))]
+    overrides = dict(run["overrides"])
+    # The campaign's own fields come last: a manifest cannot turn off what resume needs.
+    overrides["checkpoint.include_replay"] = "true"
+    overrides["checkpoint.interval_t_env"] = str(run["checkpoint_interval_t_env"])
+    overrides["checkpoint.keep"] = "1"  # written to a temporary file and renamed: one suffices
+    for path, value in overrides.items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        flags += ["--set", "%s=%s" % (path, value)]
+    return flags
+
+
+def dry_run(bin_dir, manifest, run):
+    """cadp-train --dry_run: the resolved config and the preset's (for the preset's t_max)."""
+    cmd = [os.path.join(bin_dir, "cadp-train")] + create_flags(manifest, run) + ["--dry_run"]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+# --- building the campaign's binaries --------------------------------------------------------
+
+
+def build(campaign, log):
+    """The recorded commit's sources into DATA/<name>/src (git archive: no worktree left in the
+    checkout's git) and a Release build of cadp-train into DATA/<name>/build, under nice 19."""
+    src, out = os.path.join(campaign.dir, "src"), os.path.join(campaign.dir, "build")
+    shutil.rmtree(src, ignore_errors=True)
+    shutil.rmtree(out, ignore_errors=True)
+    os.makedirs(src)
+    archive = subprocess.Popen(["git", "-C", ROOT, "archive", campaign.state["commit"]],
+                               stdout=subprocess.PIPE)
+    subprocess.run(["tar", "-x", "-C", src], stdin=archive.stdout, check=True)
+    if archive.wait() != 0:
+        raise SystemExit("git archive %s failed" % campaign.state["commit"])
+    nice = ["nice", "-n", "19"]
+    with open(log, "a") as f:
+        subprocess.run(nice + ["cmake", "-S", src, "-B", out, "-G", "Ninja",
+                               "-DCMAKE_BUILD_TYPE=Release", "-DCADP_BUILD_TESTS=OFF",
+                               "-DCADP_BUILD_BENCHMARKS=OFF"], check=True, stdout=f,
+                       stderr=subprocess.STDOUT)
+        subprocess.run(nice + ["ninja", "-C", out, "cadp-train"], check=True, stdout=f,
+                       stderr=subprocess.STDOUT)
+
+
+# --- finishing a run -------------------------------------------------------------------------
+
+
+def fnv1a64(data):
+    h = 0xcbf29ce484222325
+    for b in data:
+        h = ((h ^ b) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def strip_replay(path):
+    """Rewrites a checkpoint (core/nn/serialize.h's TensorArchive) without its replay buffer:
+    the replay.* entries go, replay.included becomes 0, the checksum is recomputed. The weights,
+    optimizer state and counters stay, so the finished run can still be opened, evaluated and
+    exported. Returns the bytes saved."""
+    with open(path, "rb") as f:
+        data = f.read()
+    if data[:8] != b"CADPTNSR":
+        raise ValueError("%s is not a tensor archive" % path)
+    pos = 8
+    version, count = struct.unpack_from("<IQ", data, pos)
+    pos += 12
+    entries = []
+    for _ in range(count):
+        (name_len,) = struct.unpack_from("<I", data, pos)
+        name = data[pos + 4:pos + 4 + name_len].decode()
+        p = pos + 4 + name_len
+        dtype, rank = struct.unpack_from("<BI", data, p)
+        p += 5 + 8 * rank
+        (nbytes,) = struct.unpack_from("<Q", data, p)
+        p += 8 + nbytes
+        entries.append((name, data[pos:p]))
+        pos = p
+    kept = []
+    for name, raw in entries:
+        if name == "replay.included":
+            raw = raw[:-8] + struct.pack("<q", 0)  # an int64 scalar: its 8 data bytes last
+        elif name.startswith("replay."):
+            continue
+        kept.append(raw)
+    body = b"CADPTNSR" + struct.pack("<IQ", version, len(kept)) + b"".join(kept)
+    out = body + struct.pack("<Q", fnv1a64(body))
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as f:
+        f.write(out)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return len(data) - len(out)
+
+
+def finish_run(campaign, run_id, results_dir):
+    """A completed run: its checkpoints lose the replay buffer, its record goes to results."""
+    run = campaign.state["runs"][run_id]
+    ckpt_dir = os.path.join(campaign.run_dir(run_id), "checkpoints")
+    saved = 0
+    for name in sorted(os.listdir(ckpt_dir)) if os.path.isdir(ckpt_dir) else []:
+        if name.endswith(".ckpt"):
+            saved += strip_replay(os.path.join(ckpt_dir, name))
+    dest = os.path.join(results_dir, campaign.name, run_id)
+    os.makedirs(dest, exist_ok=True)
+    for name in ("config.json", "metrics.jsonl"):
+        shutil.copyfile(os.path.join(campaign.run_dir(run_id), name), os.path.join(dest, name))
+    record = {key: run[key] for key in ("preset", "scenario", "seed", "overrides",
+                                        "preset_t_max", "window_t_env")}
+    record.update({"campaign": campaign.name, "commit": campaign.state["commit"],
+                   "binaries": ("--bin_dir, not built from the commit" if campaign.state["bin_dir"]
+                                else "the campaign's own build of the commit"),
+                   "cpu": campaign.state["cpu"]["model"], "notes": run.get("notes", []),
+                   "wall_s": round(run.get("wall_s", 0.0), 1)})
+    write_json(os.path.join(dest, "run.json"), record)
+    run["finished"] = True
+    campaign.save()
+    return saved
+
+
+# --- the runner ------------------------------------------------------------------------------
+
+
+def pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def run_state(campaign, run_id):
+    status = read_json(os.path.join(campaign.run_dir(run_id), "status.json"), {}) or {}
+    return status.get("state", "")
+
+
+def drive(campaign, jobs, results_dir):
+    """Runs every unfinished run, `jobs` at a time, until all completed; returns 0 when they did.
+    A run whose cadp-train exits without completing (FAILED, or a signal) is reported and left for
+    the next resume."""
+    pid_path = os.path.join(campaign.dir, "runner.pid")
+    with open(pid_path, "w") as f:
+        f.write(str(os.getpid()))
+    os.makedirs(os.path.join(campaign.dir, "logs"), exist_ok=True)
+    # A SIGTERM to the runner (or Ctrl-C) pauses every run with a checkpoint: cadp-train
+    # checkpoints on SIGTERM and exits 0; the runner then stops without starting more.
+    stopping = []
+
+    def on_signal(signum, _):
+        stopping.append(signum)
+        for proc, _, _ in running:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+
+    running = []  # (Popen, run_id, start time)
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    pending = [rid for rid, r in campaign.state["runs"].items() if not r.get("finished")]
+    failed = []
+    for rid in list(pending):
+        # Completed before the runner could finish it (killed in between).
+        if run_state(campaign, rid) == "RUN_STATE_COMPLETED":
+            finish_run(campaign, rid, results_dir)
+            pending.remove(rid)
+    while (pending or running) and not (stopping and not running):
+        while pending and len(running) < jobs and not stopping:
+            rid = pending.pop(0)
+            run = campaign.state["runs"][rid]
+            if not os.path.exists(os.path.join(campaign.run_dir(rid), "config.json")):
+                # Killed inside Run::Create: nothing of the run is usable.
+                shutil.rmtree(campaign.run_dir(rid), ignore_errors=True)
+            cmd = train_command(campaign, run)
+            with open(os.path.join(campaign.dir, "logs", rid + ".log"), "a") as log:
+                log.write("$ %s\n" % " ".join(cmd))
+                log.flush()
+                proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                        stdin=subprocess.DEVNULL)
+            with open(os.path.join(campaign.dir, "logs", rid + ".pid"), "w") as f:
+                f.write(str(proc.pid))
+            running.append((proc, rid, time.time()))
+        time.sleep(0.05)
+        for entry in list(running):
+            proc, rid, started = entry
+            if proc.poll() is None:
+                continue
+            running.remove(entry)
+            run = campaign.state["runs"][rid]
+            run["wall_s"] = run.get("wall_s", 0.0) + time.time() - started
+            campaign.save()
+            state = run_state(campaign, rid)
+            if proc.returncode == 0 and state == "RUN_STATE_COMPLETED":
+                finish_run(campaign, rid, results_dir)
+            elif not stopping:
+                failed.append(rid)
+                print("run %s ended %s (exit %s); see %s" % (
+                    rid, state or "without a status", proc.returncode,
+                    os.path.join(campaign.dir, "logs", rid + ".log")), flush=True)
+    os.remove(pid_path)
+    if stopping:
+        print("campaign %s paused; continue it with: campaign.py resume %s" % (
+            campaign.name, campaign.name), flush=True)
+        return 0
+    return 1 if failed else 0
+
+
+def refuse_if_running(campaign):
+    pid_path = os.path.join(campaign.dir, "runner.pid")
+    try:
+        pid = int(open(pid_path).read().strip())
+    except (OSError, ValueError):
+        pid = 0
+    if pid and pid != os.getpid() and pid_alive(pid) and b"campaign" in read_cmdline(pid):
+        raise SystemExit("campaign %s is running (runner pid %d)" % (campaign.name, pid))
+    # A runner killed alone leaves its cadp-train children running: two writers on one run folder
+    # would corrupt it.
+    for rid in campaign.state["runs"]:
+        try:
+            child = int(open(os.path.join(campaign.dir, "logs", rid + ".pid")).read().strip())
+        except (OSError, ValueError):
+            continue
+        if pid_alive(child) and b"cadp-train" in read_cmdline(child):
+            raise SystemExit("run %s still has a live cadp-train (pid %d); stop it first "
+                             "(kill -TERM %d checkpoints it)" % (rid, child, child))
+
+
+def read_cmdline(pid):
+    try:
+        with open("/proc/%d/cmdline" % pid, "rb") as f:
+            return f.read()
+    except OSError:
+        return b""
+
+
+def default_jobs(manifest, args):
+    """--jobs, else the manifest's, else from bench_training_throughput's last line when one is
+    stored in DATA/throughput.txt (two runs of one thread side by side against one run with the
+    default threads: the faster way to use the machine), else 1."""
+    if args.jobs:
+        return args.jobs
+    if manifest.get("jobs"):
+        return int(manifest["jobs"])
+    line = ""
+    try:
+        with open(os.path.join(args.data_root, "throughput.txt")) as f:
+            line = f.read().strip().splitlines()[-1]
+    except (OSError, IndexError):
+        pass
+    fields = dict(kv.split("=", 1) for kv in line.split() if "=" in kv)
+    try:
+        return 2 if float(fields["two_runs_env_steps_per_s"]) > float(
+            fields["env_steps_per_s"]) else 1
+    except (KeyError, ValueError):
+        return 1
+
+
+# --- commands --------------------------------------------------------------------------------
+
+
+def cmd_start(args):
+    manifest = read_json(args.manifest)
+    if manifest is None:
+        raise SystemExit("cannot read the manifest %s" % args.manifest)
+    name = args.name or manifest.get("name")
+    if not name:
+        raise SystemExit("the campaign needs a name (the manifest's \"name\" or --name)")
+    campaign = Campaign(args.data_root, name)
+    if campaign.exists():
+        raise SystemExit("campaign %s exists in %s; continue it with: campaign.py resume %s" % (
+            name, campaign.dir, name))
+    os.makedirs(campaign.dir, exist_ok=True)
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", args.commit], check=True,
+                            capture_output=True, text=True).stdout.strip()
+    bin_dir = os.path.abspath(args.bin_dir) if args.bin_dir else ""
+    campaign.state = {"name": name, "manifest": manifest, "commit": commit, "bin_dir": bin_dir,
+                      "cpu": cpu_fingerprint(), "nice": args.nice, "created_at": now(),
+                      "runs": {}, "notes": []}
+    if bin_dir:
+        campaign.state["notes"].append({"at": now(), "note": "binaries from --bin_dir %s, not "
+                                        "built from commit %s" % (bin_dir, commit[:12])})
+    else:
+        print("building cadp-train at %s into %s/build" % (commit[:12], campaign.dir), flush=True)
+        build(campaign, os.path.join(campaign.dir, "build.log"))
+    for run in expand_manifest(manifest):
+        # The resolved t_max and the preset's (the checkpoint fields do not change them).
+        resolved = dry_run(campaign.bin_dir(), manifest, dict(run, checkpoint_interval_t_env=1))
+        t_max = int(resolved["config"]["t_max"])
+        preset_t_max = int(resolved["preset_config"]["t_max"])
+        run.update({"t_max": t_max, "preset_t_max": preset_t_max,
+                    "checkpoint_interval_t_env": int(manifest.get("checkpoint_interval_t_env")
+                                                     or max(1000, t_max // 20)),
+                    "window_t_env": window_t_env(t_max, preset_t_max),
+                    "rescaled": resolved["rescaled"], "notes": []})
+        campaign.state["runs"][run["run_id"]] = run
+    campaign.save()
+    print("campaign %s: %d runs in %s" % (name, len(campaign.state["runs"]), campaign.dir),
+          flush=True)
+    return drive(campaign, default_jobs(manifest, args), args.results_dir)
+
+
+def window_t_env(t_max, preset_t_max):
+    """The report's evaluation window: the paper's 100k, scaled with a shortened budget."""
+    if preset_t_max <= 0 or t_max >= preset_t_max:
+        return PAPER_WINDOW_T_ENV
+    return max(1, int(round(PAPER_WINDOW_T_ENV * t_max / preset_t_max)))
+
+
+def cmd_resume(args):
+    campaign = Campaign(args.data_root, args.name)
+    if not campaign.exists():
+        raise SystemExit("no campaign %s in %s" % (args.name, args.data_root))
+    refuse_if_running(campaign)
+    cpu = cpu_fingerprint()
+    unfinished = [rid for rid, r in campaign.state["runs"].items() if not r.get("finished")]
+    if cpu != campaign.state["cpu"]:
+        started = [rid for rid in unfinished
+                   if os.path.exists(os.path.join(campaign.run_dir(rid), "config.json"))]
+        text = ("CPU changed (%s -> %s): %s; the runs under way continue from their checkpoints "
+                "but not bit-exactly (code for other CPU features rounds differently)" % (
+                    campaign.state["cpu"]["model"], cpu["model"],
+                    "binaries rebuilt" if not campaign.state["bin_dir"] else
+                    "--bin_dir binaries kept"))
+        campaign.state["cpu"] = cpu
+        campaign.note(text, started)
+        print(text, flush=True)
+        if not campaign.state["bin_dir"]:
+            build(campaign, os.path.join(campaign.dir, "build.log"))
+    elif not campaign.state["bin_dir"] and not os.path.exists(
+            os.path.join(campaign.bin_dir(), "cadp-train")):
+        build(campaign, os.path.join(campaign.dir, "build.log"))  # a build that was cut short
+    campaign.state.setdefault("resumes", []).append(
+        {"at": now(), "unfinished": len(unfinished)})
+    campaign.save()
+    return drive(campaign, default_jobs(campaign.state["manifest"], args), args.results_dir)
+
+
+def latest(records, key):
+    for r in reversed(records):
+        if key in r:
+            return r[key]
+    return None
+
+
+def fmt(value, spec="%.3f"):
+    return "-" if value is None else spec % value
+
+
+def cmd_status(args):
+    campaign = Campaign(args.data_root, args.name)
+    if not campaign.exists():
+        raise SystemExit("no campaign %s in %s" % (args.name, args.data_root))
+    rows = [("run", "state", "t_env", "t_max", "C won", "D won", "self_conf", "env steps/s",
+             "ETA")]
+    for rid, run in campaign.state["runs"].items():
+        records = read_metrics(os.path.join(campaign.run_dir(rid), "metrics.jsonl"))
+        status = read_json(os.path.join(campaign.run_dir(rid), "status.json"), {}) or {}
+        state = status.get("state", "").replace("RUN_STATE_", "").lower() or "pending"
+        try:
+            child = int(open(os.path.join(campaign.dir, "logs", rid + ".pid")).read().strip())
+        except (OSError, ValueError):
+            child = 0
+        live = child and pid_alive(child) and b"cadp-train" in read_cmdline(child)
+        if state == "running" and not live:
+            state = "interrupted"
+        if run.get("finished"):
+            state = "done"
+        t_env = status.get("t_env", 0)
+        c = latest(records, "test_c_battle_won_mean")
+        if c is None:
+            c = latest(records, "test_battle_won_mean")
+        speed = latest(records, "env_steps_per_s")
+        eta = "-"
+        if not run.get("finished") and speed:
+            eta = "%.0f min" % (max(0, run["t_max"] - t_env) / speed / 60)
+        rows.append((rid, state, str(t_env), str(run["t_max"]), fmt(c),
+                     fmt(latest(records, "test_d_battle_won_mean")),
+                     fmt(latest(records, "self_confidence")), fmt(speed, "%.0f"), eta))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
+    for n in campaign.state.get("notes", []):
+        print("note %s: %s" % (n["at"], n["note"]))
+    return 0
+
+
+# --- the report ------------------------------------------------------------------------------
+
+
+def load_results(results_dir, names):
+    """{campaign: [run record]} from docs/results/runs/<campaign>/<run_id>/ alone."""
+    out = {}
+    campaigns = names or sorted(d for d in os.listdir(results_dir)
+                                if os.path.isdir(os.path.join(results_dir, d)))
+    for name in campaigns:
+        base = os.path.join(results_dir, name)
+        for rid in sorted(os.listdir(base)):
+            config = read_json(os.path.join(base, rid, "config.json"))
+            if config is None:
+                continue
+            info = read_json(os.path.join(base, rid, "run.json"), {}) or {}
+            records = read_metrics(os.path.join(base, rid, "metrics.jsonl"))
+            t_max = int(config["t_max"])
+            window = int(info.get("window_t_env") or PAPER_WINDOW_T_ENV)
+            out.setdefault(name, []).append({
+                "run_id": rid, "config": config, "info": info, "records": records,
+                "t_max": t_max, "window": window,
+                "cadp": config["agent"]["kind"] == "AGENT_KIND_CADP",
+                "backbone": BACKBONES.get(config["mixer"]["kind"], config["mixer"]["kind"]),
+                "scenario": config["scenario"]})
+    return out
+
+
+def window_mean(run, key):
+    """The paper's metric for one run: the mean of `key` over the evaluations in
+    [t_max - W, t_max] (the last evaluation when none falls inside)."""
+    lo = run["t_max"] - run["window"]
+    values = [r[key] for r in run["records"] if key in r and lo <= r["t_env"] <= run["t_max"]]
+    if not values:
+        values = [r[key] for r in run["records"] if key in r][-1:]
+    return statistics.mean(values) if values else None
+
+
+def over_seeds(values):
+    values = [v for v in values if v is not None]
+    if not values:
+        return "-"
+    std = statistics.pstdev(values) if len(values) > 1 else 0.0
+    return "%.3f +- %.3f (%d)" % (statistics.mean(values), std, len(values))
+
+
+def plot(runs, path, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    fig, ax = plt.subplots(figsize=(7, 4))
+    groups = {}
+    for run in runs:
+        if run["cadp"]:
+            groups.setdefault((run["backbone"] + "_CADP(C)", "test_c_battle_won_mean"),
+                              []).append(run)
+            groups.setdefault((run["backbone"] + "_CADP(D)", "test_d_battle_won_mean"),
+                              []).append(run)
+        else:
+            groups.setdefault((run["backbone"], "test_battle_won_mean"), []).append(run)
+    for (label, key), members in sorted(groups.items()):
+        # Seeds evaluate at slightly different t_env (episodes end where they end): each curve is
+        # put on the union grid by linear interpolation before the mean and the band.
+        curves = [[(r["t_env"], r[key]) for r in m["records"] if key in r] for m in members]
+        curves = [c for c in curves if c]
+        if not curves:
+            continue
+        grid = np.array(sorted({t for c in curves for t, _ in c}), dtype=float)
+        ys = np.array([np.interp(grid, [t for t, _ in c], [v for _, v in c]) for c in curves])
+        mean = ys.mean(axis=0)
+        ax.plot(grid, mean, label="%s (%d seeds)" % (label, len(curves)))
+        if len(curves) > 1:
+            ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), alpha=0.2)
+    ax.set_xlabel("t_env")
+    ax.set_ylabel("test win rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def cmd_report(args):
+    results = load_results(args.results_dir, args.names)
+    png_dir = args.png_dir or os.path.dirname(os.path.abspath(args.results_dir))
+    out_md = os.path.abspath(args.out)
+    lines = [BEGIN, ""]
+    for name, runs in sorted(results.items()):
+        lines += ["### Campaign %s" % name, ""]
+        info = runs[0]["info"]
+        lines.append("Recorded from %s (commit %s). The metric: the mean test win rate over the "
+                     "evaluations in [t_max - W, t_max], mean +- std over seeds (seed count in "
+                     "brackets)." % (os.path.relpath(os.path.join(args.results_dir, name), ROOT),
+                                     str(info.get("commit", "?"))[:12]))
+        lines.append("")
+        for scenario in sorted({r["scenario"] for r in runs}):
+            in_scenario = [r for r in runs if r["scenario"] == scenario]
+            lines += ["#### %s" % scenario, "",
+                      "| backbone | backbone alone | CADP(C) | CADP(D) | CADP self_confidence "
+                      "(end) | t_max | W |", "|---|---|---|---|---|---|---|"]
+            for backbone in sorted({r["backbone"] for r in in_scenario}):
+                mine = [r for r in in_scenario if r["backbone"] == backbone]
+                base = [r for r in mine if not r["cadp"]]
+                cadp = [r for r in mine if r["cadp"]]
+                end_conf = [latest(r["records"], "self_confidence") for r in cadp]
+                t_maxes = sorted({r["t_max"] for r in mine})
+                windows = sorted({r["window"] for r in mine})
+                lines.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+                    backbone, over_seeds([window_mean(r, "test_battle_won_mean") for r in base]),
+                    over_seeds([window_mean(r, "test_c_battle_won_mean") for r in cadp]),
+                    over_seeds([window_mean(r, "test_d_battle_won_mean") for r in cadp]),
+                    over_seeds(end_conf), "/".join(map(str, t_maxes)),
+                    "/".join(map(str, windows))))
+            png = os.path.join(png_dir, "%s-%s.png" % (name, scenario.replace("/", "-")))
+            os.makedirs(png_dir, exist_ok=True)
+            plot(in_scenario, png, "%s: %s" % (name, scenario))
+            lines += ["", "Learning curves (mean over seeds, band min..max): [%s](%s)" % (
+                os.path.basename(png), os.path.relpath(png, os.path.dirname(out_md))), ""]
+        notes = sorted({n["note"] for r in runs for n in r["info"].get("notes", [])})
+        if notes:
+            lines += ["Notes: " + "; ".join(notes), ""]
+    lines.append(END)
+    text = open(out_md).read() if os.path.exists(out_md) else "# Results\n"
+    if BEGIN not in text:
+        text = text.rstrip("\n") + "\n\n## Campaigns\n\n%s\n%s\n" % (BEGIN, END)
+    head, rest = text.split(BEGIN, 1)
+    tail = rest.split(END, 1)[1]
+    with open(out_md, "w") as f:
+        f.write(head + "\n".join(lines) + tail)
+    print("\n".join(lines))
+    return 0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="\n".join(__doc__.splitlines()[2:]))
+    parser.add_argument("--data_root", default=DEFAULT_DATA_ROOT,
+                        help="where campaigns live (default %(default)s)")
+    parser.add_argument("--results_dir", default=DEFAULT_RESULTS,
+                        help="finished runs' copies (default docs/results/runs)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("start", help="create a campaign from a manifest and run it")
+    p.add_argument("manifest")
+    p.add_argument("--name", help="instead of the manifest's name")
+    p.add_argument("--commit", default="HEAD", help="the commit to build (default HEAD)")
+    p.add_argument("--bin_dir", help="use these binaries (e.g. build/bin, for tests) instead of "
+                   "a build of the campaign's own")
+    p.add_argument("--jobs", type=int, default=0, help="runs at a time")
+    p.add_argument("--nice", type=int, default=19, help="niceness of the runs (default 19)")
+    p = sub.add_parser("resume", help="continue every unfinished run from its newest checkpoint")
+    p.add_argument("name")
+    p.add_argument("--jobs", type=int, default=0)
+    p = sub.add_parser("status", help="a table of the runs")
+    p.add_argument("name")
+    p = sub.add_parser("report", help="docs/results.md tables and PNGs from docs/results/runs")
+    p.add_argument("names", nargs="*", help="campaigns (default: all under --results_dir)")
+    p.add_argument("--out", default=os.path.join(ROOT, "docs", "results.md"))
+    p.add_argument("--png_dir", help="default: the parent of --results_dir (docs/results)")
+    args = parser.parse_args(argv)
+    return {"start": cmd_start, "resume": cmd_resume, "status": cmd_status,
+            "report": cmd_report}[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,172 @@
+"""bench/campaign.py survives SIGKILL: a small real campaign (combat/3m, qmix_cadp and qmix, two
+seeds, shortened: bench/campaigns/3m_kill_resume.json) is killed mid-way with its whole process
+group, resumed, and must produce every metrics.jsonl record of an uninterrupted campaign, line for
+line, in every key except the wall-clock ones (issue 10). Marked `learning` (about 20-40 s on the
+2-core development machine): `-m "not learning"` leaves it out."""
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import BIN_DIR, ROOT, wait_until
+
+CAMPAIGN = os.path.join(ROOT, "bench", "campaign.py")
+MANIFEST = os.path.join(ROOT, "bench", "campaigns", "3m_kill_resume.json")
+NAME = "3m-kill-resume"
+# Keys that measure the machine's speed, not the training: the only ones allowed to differ.
+WALL_CLOCK_KEYS = {"env_steps_per_s", "learner_steps_per_s"}
+
+
+def campaign(data_root, results, *args, timeout=300):
+    cmd = [sys.executable, CAMPAIGN, "--data_root", str(data_root), "--results_dir", str(results),
+           *args]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    assert done.returncode == 0, "%s\n%s\n%s" % (cmd, done.stdout, done.stderr)
+    return done.stdout
+
+
+def records(path):
+    with open(path) as f:
+        return [json.loads(line) for line in f]
+
+
+def archive_entries(path):
+    """{name: raw data bytes} of a TensorArchive (core/nn/serialize.h)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    assert data[:8] == b"CADPTNSR"
+    _, count = struct.unpack_from("<IQ", data, 8)
+    pos, out = 20, {}
+    for _ in range(count):
+        (n,) = struct.unpack_from("<I", data, pos)
+        name = data[pos + 4:pos + 4 + n].decode()
+        pos += 4 + n
+        _, rank = struct.unpack_from("<BI", data, pos)
+        pos += 5 + 8 * rank
+        (nbytes,) = struct.unpack_from("<Q", data, pos)
+        out[name] = data[pos + 8:pos + 8 + nbytes]
+        pos += 8 + nbytes
+    return out
+
+
+def run_states(data_root):
+    runs = os.path.join(str(data_root), NAME, "runs")
+    out = {}
+    for rid in os.listdir(runs) if os.path.isdir(runs) else []:
+        try:
+            with open(os.path.join(runs, rid, "status.json")) as f:
+                status = json.load(f)
+        except (OSError, ValueError):
+            continue  # being written (renamed into place) or not yet there
+        ckpts = [c for c in os.listdir(os.path.join(runs, rid, "checkpoints"))
+                 if c.endswith(".ckpt")]
+        out[rid] = (status["state"], status["t_env"], bool(ckpts))
+    return out
+
+
+@pytest.mark.learning
+def test_a_campaign_killed_mid_way_resumes_bit_exactly(tmp_path):
+    with open(MANIFEST) as f:
+        manifest = json.load(f)
+    run_ids = ["%s-combat-3m-s%d" % (p, s) for p in manifest["presets"] for s in manifest["seeds"]]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    campaign(whole, whole / "results", "start", MANIFEST, "--bin_dir", BIN_DIR)
+
+    # The same campaign, killed with SIGKILL (runner and cadp-train children: one process group)
+    # once one run has completed and another is under way with a checkpoint written.
+    proc = subprocess.Popen([sys.executable, CAMPAIGN, "--data_root", str(cut), "--results_dir",
+                             str(cut / "results"), "start", MANIFEST, "--bin_dir", BIN_DIR],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+
+    def mid_way():
+        states = run_states(cut)
+        done = [r for r, (s, _, _) in states.items() if s == "RUN_STATE_COMPLETED"]
+        under_way = [r for r, (s, t, ckpt) in states.items()
+                     if s == "RUN_STATE_RUNNING" and ckpt and 0 < t < manifest["t_max"]]
+        return states if done and under_way else None
+
+    try:
+        at_kill = wait_until(mid_way, 240, "a completed run and one under way", interval=0.01)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    interrupted = [r for r, (s, _, _) in at_kill.items() if s == "RUN_STATE_RUNNING"]
+    status = campaign(cut, cut / "results", "status", NAME)
+    assert "interrupted" in status, status
+
+    campaign(cut, cut / "results", "resume", NAME)
+    for rid in interrupted:
+        # It continued from a checkpoint, not from t_env 0 (cadp-train --resume's first line).
+        with open(cut / NAME / "logs" / (rid + ".log")) as f:
+            resumed = [line for line in f if "RUN_STATE_PAUSED at t_env" in line]
+        assert resumed and int(resumed[-1].split()[-1]) > 0, rid
+
+    compared = 0
+    for rid in run_ids:
+        a_dir, b_dir = whole / "results" / NAME / rid, cut / "results" / NAME / rid
+        with open(a_dir / "config.json") as fa, open(b_dir / "config.json") as fb:
+            assert json.load(fa) == json.load(fb), rid
+        a, b = records(a_dir / "metrics.jsonl"), records(b_dir / "metrics.jsonl")
+        assert len(a) == len(b) > 5, rid
+        for i, (ra, rb) in enumerate(zip(a, b)):
+            assert list(ra) == list(rb), (rid, i)  # the same keys in the same order
+            for key in set(ra) - WALL_CLOCK_KEYS:
+                assert ra[key] == rb[key], "%s line %d: %s %r != %r" % (rid, i, key, ra[key],
+                                                                       rb[key])
+                compared += 1
+        # Tests in the last records: CADP evaluates C and D, the baseline one block.
+        keys = ("test_c_battle_won_mean", "test_d_battle_won_mean") if "cadp" in rid else (
+            "test_battle_won_mean",)
+        assert all(any(k in r for r in a) for k in keys), rid
+        # A completed run keeps its weights but no replay buffer.
+        ckpt_dir = cut / NAME / "runs" / rid / "checkpoints"
+        for name in os.listdir(ckpt_dir):
+            entries = archive_entries(ckpt_dir / name)
+            assert struct.unpack("<q", entries["replay.included"])[0] == 0
+            assert not [n for n in entries if n.startswith("replay.") and n != "replay.included"]
+            assert len(entries) > 20  # the parameters, optimizer state and counters
+    assert compared > 500
+    # The stripped checkpoint is still a valid archive: cadp-train opens the finished run.
+    opened = subprocess.run([os.path.join(BIN_DIR, "cadp-train"), "--resume", "--data_dir",
+                             str(cut / NAME), "--run_id", run_ids[0]],
+                            capture_output=True, text=True, timeout=60)
+    assert opened.returncode == 0 and "RUN_STATE_COMPLETED" in opened.stdout, opened
+
+    # The report, from the results copies alone.
+    out = tmp_path / "results.md"
+    report = campaign(cut, cut / "results", "report", "--out", str(out), "--png_dir",
+                      str(tmp_path / "png"))
+    row = [line for line in report.splitlines() if line.startswith("| QMIX |")]
+    assert len(row) == 1 and row[0].count("(2)") == 4, report  # alone, C, D, self_confidence
+    assert "| 4000 | 1000 |" in row[0], row  # W = 100k * 4000 / 400000
+    assert (tmp_path / "png" / "3m-kill-resume-combat-3m.png").stat().st_size > 1000
+    assert "campaign_report:begin" in out.read_text()
+
+
+def test_cadp_train_applies_every_repeated_set(tmp_path):
+    """campaign.py passes one --set per field; absl alone kept only the last one (a run then
+    silently trained without its checkpoints or sizes)."""
+    out = subprocess.run([os.path.join(BIN_DIR, "cadp-train"), "--preset", "qmix", "--scenario",
+                          "combat/3m", "--t_max", "4000", "--set", "learner.batch_size=4",
+                          "--set=agent.hidden_dim=16,log_interval_t_env=250", "--set",
+                          "checkpoint.keep=1", "--dry_run"], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    resolved = json.loads(out)
+    config = resolved["config"]
+    assert (config["learner"]["batch_size"], config["agent"]["hidden_dim"],
+            config["log_interval_t_env"], config["checkpoint"]["keep"]) == (4, 16, 250, 1)
+    # The shortened t_max rescaled the preset's T and anneal (preset 400k: T 150k, anneal 50k).
+    assert config["pruning"]["start_t_env"] == 1500
+    assert config["exploration"]["epsilon_anneal_t_env"] == 500
+    assert resolved["preset_config"]["t_max"] == 400000
+    assert [f["path"] for f in resolved["rescaled"]] == [
+        "pruning.start_t_env", "exploration.epsilon_anneal_t_env"]
