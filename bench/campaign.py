@@ -509,9 +509,10 @@ def cmd_resume(args):
     if cpu != campaign.state["cpu"]:
         started = [rid for rid in unfinished
                    if os.path.exists(os.path.join(campaign.run_dir(rid), "config.json"))]
-        text = ("CPU changed (%s -> %s): %s; the runs under way continue from their checkpoints "
+        text = ("CPU changed (%s -> %s, feature flags %s -> %s): %s; the runs under way continue from their checkpoints "
                 "but not bit-exactly (code for other CPU features rounds differently)" % (
                     campaign.state["cpu"]["model"], cpu["model"],
+                    campaign.state["cpu"]["flags_sha256"], cpu["flags_sha256"],
                     "binaries rebuilt" if not campaign.state["bin_dir"] else
                     "--bin_dir binaries kept"))
         campaign.state["cpu"] = cpu
@@ -537,6 +538,14 @@ def latest(records, key):
 
 def fmt(value, spec="%.3f"):
     return "-" if value is None else spec % value
+
+
+def duration(seconds):
+    if seconds < 120:
+        return "%.0f s" % seconds
+    if seconds < 7200:
+        return "%.0f min" % (seconds / 60)
+    return "%.1f h" % (seconds / 3600)
 
 
 def cmd_status(args):
@@ -565,7 +574,7 @@ def cmd_status(args):
         speed = latest(records, "env_steps_per_s")
         eta = "-"
         if not run.get("finished") and speed:
-            eta = "%.0f min" % (max(0, run["t_max"] - t_env) / speed / 60)
+            eta = duration(max(0, run["t_max"] - t_env) / speed)
         rows.append((rid, state, str(t_env), str(run["t_max"]), fmt(c),
                      fmt(latest(records, "test_d_battle_won_mean")),
                      fmt(latest(records, "self_confidence")), fmt(speed, "%.0f"), eta))
