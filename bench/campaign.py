@@ -475,9 +475,16 @@ def cmd_start(args):
     else:
         print("building cadp-train at %s into %s/build" % (commit[:12], campaign.dir), flush=True)
         build(campaign, os.path.join(campaign.dir, "build.log"))
+    jobs = default_jobs(manifest, args)
     for run in expand_manifest(manifest):
         # The resolved t_max and the preset's (the checkpoint fields do not change them).
         resolved = dry_run(campaign.bin_dir(), manifest, dict(run, checkpoint_interval_t_env=1))
+        if "threads" in resolved["config"].get("learner", {}) and \
+                "learner.threads" not in run["overrides"]:
+            # Binaries whose learner runs on a pool (issue 10): the runs at a time share the
+            # cores. Set at creation, the count is in config.json, so a resume uses the same one
+            # (a run is bit-reproducible for a given thread count).
+            run["overrides"]["learner.threads"] = max(1, (os.cpu_count() or 1) // jobs)
         t_max = int(resolved["config"]["t_max"])
         preset_t_max = int(resolved["preset_config"]["t_max"])
         run.update({"t_max": t_max, "preset_t_max": preset_t_max,
@@ -486,10 +493,11 @@ def cmd_start(args):
                     "window_t_env": window_t_env(t_max, preset_t_max),
                     "rescaled": resolved["rescaled"], "notes": []})
         campaign.state["runs"][run["run_id"]] = run
+    campaign.state["jobs"] = jobs
     campaign.save()
     print("campaign %s: %d runs in %s" % (name, len(campaign.state["runs"]), campaign.dir),
           flush=True)
-    return drive(campaign, default_jobs(manifest, args), args.results_dir)
+    return drive(campaign, jobs, args.results_dir)
 
 
 def window_t_env(t_max, preset_t_max):
@@ -526,7 +534,9 @@ def cmd_resume(args):
     campaign.state.setdefault("resumes", []).append(
         {"at": now(), "unfinished": len(unfinished)})
     campaign.save()
-    return drive(campaign, default_jobs(campaign.state["manifest"], args), args.results_dir)
+    # The start's count by default: the runs' learner threads were chosen for it.
+    return drive(campaign, args.jobs or campaign.state.get("jobs") or
+                 default_jobs(campaign.state["manifest"], args), args.results_dir)
 
 
 def latest(records, key):

@@ -89,16 +89,27 @@ def test_a_campaign_killed_mid_way_resumes_bit_exactly(tmp_path):
         done = [r for r, (s, _, _) in states.items() if s == "RUN_STATE_COMPLETED"]
         under_way = [r for r, (s, t, ckpt) in states.items()
                      if s == "RUN_STATE_RUNNING" and ckpt and 0 < t < manifest["t_max"]]
-        return states if done and under_way else None
+        if not (done and under_way):
+            return None
+        with open(cut / NAME / "logs" / (under_way[0] + ".pid")) as f:
+            pid = int(f.read())
+        try:
+            with open("/proc/%d/stat" % pid) as f:
+                niceness = int(f.read().rsplit(")", 1)[1].split()[16])  # field 19 of proc(5)
+        except (OSError, ValueError, IndexError):
+            return None  # it ended in between: wait for the next one
+        return states, niceness
 
     try:
-        at_kill = wait_until(mid_way, 240, "a completed run and one under way", interval=0.01)
+        at_kill, niceness = wait_until(mid_way, 240, "a completed run and one under way",
+                                       interval=0.01)
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
+    assert niceness == 19  # runs leave the CPU to builds and tests
     interrupted = [r for r, (s, _, _) in at_kill.items() if s == "RUN_STATE_RUNNING"]
     status = campaign(cut, cut / "results", "status", NAME)
     assert "interrupted" in status, status
