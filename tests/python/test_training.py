@@ -170,6 +170,23 @@ def test_exported_policy_matches_the_server(trained, tmp_path):
         np.testing.assert_array_equal(qa[0, 1:], qb[0, 1:])
 
 
+def test_a_shortened_run_gets_the_preset_schedule_in_proportion(trained):
+    """CreateRun resolves a shortened t_max as cadp-train does (issue 10): the preset's T and
+    epsilon anneal (3m: 150k and 50k of 400k) scale to the run's budget unless they are set; a
+    value the caller sets is kept, whether in overrides or in the partial config."""
+    _, client, _ = trained
+    scaled = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=4000)).config()
+    assert int(scaled["pruning"]["start_t_env"]) == 1500
+    assert int(scaled["exploration"]["epsilon_anneal_t_env"]) == 500
+    kept = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(
+        t_max=4000, pruning__start_t_env=3000), config={"exploration": {
+            "epsilon_anneal_t_env": 2000}}).config()
+    assert int(kept["pruning"]["start_t_env"]) == 3000
+    assert int(kept["exploration"]["epsilon_anneal_t_env"]) == 2000
+    whole = client.create_run("qmix_cadp", "combat/3m", overrides=tiny()).config()
+    assert int(whole["pruning"]["start_t_env"]) == 150000
+
+
 def test_pause_resume_set_phase_stop(trained):
     _, client, _ = trained
     run = client.create_run("qmix_cadp", "combat/3m", overrides=tiny(t_max=10 ** 7), start=True)
