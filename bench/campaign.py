@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
-"""A training campaign: presets x scenarios x seeds run by build/bin/cadp-train, N at a time,
-that survives interruptions (a killed process, a machine restart) and continues bit-exactly.
+"""Training campaigns (presets x scenarios x seeds) that survive interruptions, bit-exactly.
+
+The runs are cadp-train's, N at a time; after a killed process or a machine restart `resume`
+continues each from its newest checkpoint as if nothing had happened. docs/campaigns.md.
 
     /usr/bin/python3 bench/campaign.py start bench/campaigns/3m_kill_resume.json
     /usr/bin/python3 bench/campaign.py status 3m-kill-resume
@@ -517,8 +519,9 @@ def cmd_resume(args):
     if cpu != campaign.state["cpu"]:
         started = [rid for rid in unfinished
                    if os.path.exists(os.path.join(campaign.run_dir(rid), "config.json"))]
-        text = ("CPU changed (%s -> %s, feature flags %s -> %s): %s; the runs under way continue from their checkpoints "
-                "but not bit-exactly (code for other CPU features rounds differently)" % (
+        text = ("CPU changed (%s -> %s, feature flags %s -> %s): %s; the runs under way "
+                "continue from their checkpoints but not bit-exactly (code for other CPU "
+                "features rounds differently)" % (
                     campaign.state["cpu"]["model"], cpu["model"],
                     campaign.state["cpu"]["flags_sha256"], cpu["flags_sha256"],
                     "binaries rebuilt" if not campaign.state["bin_dir"] else
@@ -669,6 +672,10 @@ def plot(runs, path, title):
         ax.plot(grid, mean, label="%s (%d seeds)" % (label, len(curves)))
         if len(curves) > 1:
             ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), alpha=0.2)
+    windows = {(r["t_max"] - r["window"], r["t_max"]) for r in runs}
+    if len(windows) == 1:
+        lo, hi = windows.pop()
+        ax.axvspan(lo, hi, color="grey", alpha=0.12, label="window of the table")
     ax.set_xlabel("t_env")
     ax.set_ylabel("test win rate")
     ax.set_ylim(-0.02, 1.02)
