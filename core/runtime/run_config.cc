@@ -278,10 +278,6 @@ std::vector<std::string> RunConfigFieldPaths() {
   return out;
 }
 
-std::vector<std::string> BudgetScaledFieldPaths() {
-  return {"pruning.start_t_env", "exploration.epsilon_anneal_t_env"};
-}
-
 std::vector<RescaledField> ResolveScheduleForTMax(const RunConfig& preset,
                                                   const std::set<std::string>& set_paths,
                                                   RunConfig* config) {

@@ -94,14 +94,11 @@ struct RescaledField {
   int64_t value;         // the value the run uses
 };
 
-// The schedule fields that belong to a budget: the paper's T (pruning.start_t_env) and the
-// epsilon anneal, both set by a preset for its own t_max.
-std::vector<std::string> BudgetScaledFieldPaths();
-
 // Resolution of a shortened run (the last step after a preset and the caller's fields are
 // applied, in CreateRun, cadp-train and so bench/campaign.py alike): when `config->t_max` is
-// below `preset.t_max` (the preset's config for the same scenario), each field of
-// BudgetScaledFieldPaths() that is not in `set_paths` (the field paths the caller set
+// below `preset.t_max` (the preset's config for the same scenario), each schedule field that
+// belongs to the preset's budget, pruning.start_t_env (the paper's T) and
+// exploration.epsilon_anneal_t_env, that is not in `set_paths` (the field paths the caller set
 // explicitly, in any layer) becomes round(preset value * t_max / preset.t_max), so a shortened run
 // still reaches its pruning phase at the same fraction of its budget and explores for the same
 // fraction; otherwise a 40k-step qmix_cadp run on 3m would end before T = 150k and leave CADP(D)
