@@ -181,3 +181,21 @@ def test_cadp_train_applies_every_repeated_set(tmp_path):
     assert resolved["preset_config"]["t_max"] == 400000
     assert [f["path"] for f in resolved["rescaled"]] == [
         "pruning.start_t_env", "exploration.epsilon_anneal_t_env"]
+
+
+def test_cadp_train_prints_and_stores_the_resolved_schedule(tmp_path):
+    """The schedule a shortened run uses is printed before it trains and is in its config.json
+    (preset 3m: T 150k and anneal 50k of 400k; t_max 400 gives 150 and 50)."""
+    out = subprocess.run([os.path.join(BIN_DIR, "cadp-train"), "--preset", "qmix_cadp",
+                          "--scenario", "combat/3m", "--t_max", "400", "--data_dir", str(tmp_path),
+                          "--run_id", "short", "--set", "learner.batch_size=4,agent.hidden_dim=16,"
+                          "evaluation.test_episodes=1,learner.buffer_size=16"],
+                         capture_output=True, text=True, timeout=120, check=True).stdout
+    assert ("schedule: pruning.start_t_env=150 exploration.epsilon_anneal_t_env=50 (rescaled to "
+            "t_max 400: pruning.start_t_env=150 (preset 150000 at t_max 400000), "
+            "exploration.epsilon_anneal_t_env=50 (preset 50000 at t_max 400000))") in out, out
+    with open(tmp_path / "runs" / "short" / "config.json") as f:
+        config = json.load(f)
+    assert config["pruning"]["start_t_env"] == 150
+    assert config["exploration"]["epsilon_anneal_t_env"] == 50
+    assert "RUN_STATE_COMPLETED" in out
