@@ -741,7 +741,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="\n".join(__doc__.splitlines()[2:]))
-    parser.add_argument("--data_root", default=DEFAULT_DATA_ROOT,
+    parser.add_argument("--data_root", "--data_dir", dest="data_root", default=DEFAULT_DATA_ROOT,
                         help="where campaigns live (default %(default)s)")
     parser.add_argument("--results_dir", default=DEFAULT_RESULTS,
                         help="finished runs' copies (default docs/results/runs)")

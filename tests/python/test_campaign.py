@@ -87,8 +87,9 @@ def test_a_campaign_killed_mid_way_resumes_bit_exactly(tmp_path):
     def mid_way():
         states = run_states(cut)
         done = [r for r, (s, _, _) in states.items() if s == "RUN_STATE_COMPLETED"]
+        # In its first half, so that it cannot complete between this look and the kill.
         under_way = [r for r, (s, t, ckpt) in states.items()
-                     if s == "RUN_STATE_RUNNING" and ckpt and 0 < t < manifest["t_max"]]
+                     if s == "RUN_STATE_RUNNING" and ckpt and 0 < t <= manifest["t_max"] // 2]
         if not (done and under_way):
             return None
         with open(cut / NAME / "logs" / (under_way[0] + ".pid")) as f:
@@ -110,7 +111,9 @@ def test_a_campaign_killed_mid_way_resumes_bit_exactly(tmp_path):
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     assert niceness == 19  # runs leave the CPU to builds and tests
-    interrupted = [r for r, (s, _, _) in at_kill.items() if s == "RUN_STATE_RUNNING"]
+    # Runs with a checkpoint at the kill (one that had just started may have none yet: it
+    # starts again from t_env 0, which is as exact).
+    interrupted = [r for r, (s, _, ckpt) in at_kill.items() if s == "RUN_STATE_RUNNING" and ckpt]
     status = campaign(cut, cut / "results", "status", NAME)
     assert "interrupted" in status, status
 
