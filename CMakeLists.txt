@@ -8,6 +8,10 @@ option(CADP_BUILD_BENCHMARKS "Build the bench_* binaries" ON)
 option(CADP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(CADP_NATIVE_ARCH "Optimise for this machine (-march=native); OFF for portable x86-64" ON)
 option(CADP_WERROR "Treat warnings in project code as errors" OFF)
+# The float32 matrix-product library of core/nn (docs/nn.md, "GEMM backends"): `auto` uses the
+# measured fastest per product class among the libraries found, `eigen` no library at all.
+set(CADP_GEMM "auto" CACHE STRING "float32 GEMM backend: auto, eigen, openblas or onednn")
+set_property(CACHE CADP_GEMM PROPERTY STRINGS auto eigen openblas onednn)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "core/nn/gemm.h"
 #include "core/util/logging.h"
 #include "core/util/status_macros.h"
 
@@ -26,10 +27,11 @@ Workspace& ThreadWorkspace() {
   return ws;
 }
 
-// out = in W^T + b.
+// out = in W^T + b, on the learner's GEMM backend (core/nn/gemm.h).
 void Dense(const MatrixF& in, const MatrixF& w, const MatrixF& b, MatrixF* out) {
   out->resize(in.rows(), w.rows());
-  out->noalias() = in * w.transpose();
+  nn::Gemm<float>(false, true, in.rows(), w.rows(), in.cols(), in.data(), in.cols(), w.data(),
+                  w.cols(), 0.0f, out->data(), out->cols());
   if (b.size() > 0) out->rowwise() += b.row(0);
 }
 
@@ -251,7 +253,8 @@ absl::Status Policy::Step(ExecutionMode mode, absl::Span<const float> obs,
   Dense(*gru_in, w_ih_, b_ih_, &ws.gi);
   const auto h_prev = nn::AsMatrix(hidden_in.data(), rows, H);
   ws.gh.resize(rows, 3 * H);
-  ws.gh.noalias() = h_prev * w_hh_.transpose();
+  nn::Gemm<float>(false, true, rows, 3 * H, H, h_prev.data(), H, w_hh_.data(), w_hh_.cols(), 0.0f,
+                  ws.gh.data(), 3 * H);
   ws.gh.rowwise() += b_hh_.row(0);
   ws.h.resize(rows, H);
   for (size_t r = 0; r < rows; ++r) {

@@ -1,5 +1,6 @@
 # core/nn: tensors on Eigen, the autodiff tape, ops, layers, optimizers, serialization.
 add_library(cadp_nn
+  gemm.cc
   tape.cc
   ops.cc
   parameter.cc
@@ -10,6 +11,45 @@ add_library(cadp_nn
 target_link_libraries(cadp_nn PUBLIC cadp_util Eigen3::Eigen absl::status absl::statusor
                       absl::strings)
 cadp_warnings(cadp_nn)
+
+# GEMM backends (gemm.h). Debian: libdnnl-dev (oneDNN 2.6 on OpenMP, one thread per caller), which
+# `auto` uses where found, and libopenblas-dev (its pthread variant, run on one thread), which
+# lost to Eigen on every product class here (docs/nn.md) and so only comes in when named:
+# CADP_GEMM=openblas, or CADP_GEMM_WITH_OPENBLAS=ON to compare it in bench_gemm_backends and the
+# backend test under `auto`.
+option(CADP_GEMM_WITH_OPENBLAS "Also build OpenBLAS into core/nn for comparison (CADP_GEMM=auto)" OFF)
+if(NOT CADP_GEMM MATCHES "^(auto|eigen|openblas|onednn)$")
+  message(FATAL_ERROR "CADP_GEMM must be auto, eigen, openblas or onednn (got '${CADP_GEMM}')")
+endif()
+set(CADP_HAVE_OPENBLAS 0)
+set(CADP_HAVE_ONEDNN 0)
+if((CADP_GEMM STREQUAL "auto" AND CADP_GEMM_WITH_OPENBLAS) OR CADP_GEMM STREQUAL "openblas")
+  find_library(CADP_OPENBLAS_LIBRARY NAMES openblas)
+  find_path(CADP_OPENBLAS_INCLUDE_DIR cblas.h
+            PATHS /usr/include/x86_64-linux-gnu/openblas-pthread /usr/include/openblas
+            NO_DEFAULT_PATH)
+  if(CADP_OPENBLAS_LIBRARY AND CADP_OPENBLAS_INCLUDE_DIR)
+    set(CADP_HAVE_OPENBLAS 1)
+    target_include_directories(cadp_nn PRIVATE ${CADP_OPENBLAS_INCLUDE_DIR})
+    target_link_libraries(cadp_nn PRIVATE ${CADP_OPENBLAS_LIBRARY})
+  elseif(CADP_GEMM STREQUAL "openblas")
+    message(FATAL_ERROR "CADP_GEMM=openblas: OpenBLAS not found (apt-get install libopenblas-dev)")
+  endif()
+endif()
+if(CADP_GEMM STREQUAL "auto" OR CADP_GEMM STREQUAL "onednn")
+  find_package(dnnl CONFIG QUIET)
+  if(dnnl_FOUND)
+    find_package(OpenMP REQUIRED)
+    set(CADP_HAVE_ONEDNN 1)
+    target_link_libraries(cadp_nn PRIVATE DNNL::dnnl OpenMP::OpenMP_CXX)
+  elseif(CADP_GEMM STREQUAL "onednn")
+    message(FATAL_ERROR "CADP_GEMM=onednn: oneDNN not found (apt-get install libdnnl-dev)")
+  endif()
+endif()
+message(STATUS "CADP_GEMM=${CADP_GEMM} (OpenBLAS: ${CADP_HAVE_OPENBLAS}, oneDNN: ${CADP_HAVE_ONEDNN})")
+string(TOUPPER "${CADP_GEMM}" CADP_GEMM_UPPER)
+set_source_files_properties(gemm.cc PROPERTIES COMPILE_DEFINITIONS
+    "CADP_HAVE_OPENBLAS=${CADP_HAVE_OPENBLAS};CADP_HAVE_ONEDNN=${CADP_HAVE_ONEDNN};CADP_GEMM_${CADP_GEMM_UPPER}=1;CADP_GEMM_CONFIG=\"${CADP_GEMM}\"")
 # GCC 12 reports (maybe-)uninitialized `__Y` inside its own AVX-512 intrinsics when Eigen is
 # inlined with -march=native (GCC bug 105593, fixed in GCC 13); PUBLIC so that every target built
 # on the engine stays warning-clean too.
@@ -21,6 +61,7 @@ endif()
 if(CADP_BUILD_TESTS)
   cadp_test(NAME nn_test
             SOURCES ops_test.cc layers_test.cc optim_test.cc serialize_test.cc composite_test.cc
+                    gemm_test.cc
             LIBS cadp_nn
             LABELS nn gradcheck)
 endif()

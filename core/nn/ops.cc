@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "core/nn/gemm.h"
 #include "core/util/logging.h"
 
 namespace cadp::nn {
@@ -77,29 +78,52 @@ void AccumulateReduced(Tape<T>& tape, int id, Broadcast kind, const Mat<T>& g) {
 }
 
 // ---- Products ----
+// Every matrix product but BatchMatMul's tiny per-group blocks goes through Gemm (core/nn/gemm.h),
+// which picks the library (CADP_GEMM).
 
-// dst (=|+=) a * b, in blocks of rows when a is tall: each block's output stays in cache between
-// Eigen's zero fill, its accumulation and `epilogue(first_row, count)` (the bias and activation),
-// 5-10% faster on the learner's [11360, k] products.
-template <typename Dst, typename A, typename B, typename Epilogue>
-void TallProduct(Dst& dst, const A& a, const B& b, bool overwrite, Epilogue epilogue) {
+// A row-major operand: data, its stored shape and row stride (a Matrix or a block of rows).
+template <typename T>
+struct Operand {
+  const T* data;
+  Index rows, cols, ld;
+};
+
+template <typename X>
+auto Op(const X& x) {
+  using T = typename X::Scalar;
+  return Operand<T>{x.data(), x.rows(), x.cols(), x.outerStride()};
+}
+
+// dst (=|+=) op(a) op(b); dst a Matrix or a block of rows of one, already of the result's shape.
+template <typename Dst, typename T>
+void Product(Dst&& dst, bool trans_a, Operand<T> a, bool trans_b, Operand<T> b, bool overwrite) {
+  const Index m = trans_a ? a.cols : a.rows, k = trans_a ? a.rows : a.cols;
+  const Index n = trans_b ? b.rows : b.cols;
+  CADP_CHECK(dst.rows() == m && dst.cols() == n && (trans_b ? b.cols : b.rows) == k)
+      << "Product: shapes";
+  Gemm<T>(trans_a, trans_b, m, n, k, a.data, a.ld, b.data, b.ld, overwrite ? T(0) : T(1),
+          dst.data(), dst.outerStride());
+}
+
+// dst (=|+=) a op(b), in blocks of rows when a is tall: each block's output stays in cache
+// between the product and `epilogue(first_row, count)` (the bias and activation), 5-10% faster
+// on the learner's [11360, k] products.
+template <typename T, typename Epilogue>
+void TallProduct(Mat<T>& dst, const Mat<T>& a, const Mat<T>& b, bool trans_b, bool overwrite,
+                 Epilogue epilogue) {
   constexpr Index kChunk = 2048;
   const Index rows = a.rows();
   const Index chunk = rows < 2 * kChunk ? rows : kChunk;
   for (Index r = 0; r < rows; r += chunk) {
     const Index n = std::min(chunk, rows - r);
-    if (overwrite) {
-      dst.middleRows(r, n).noalias() = a.middleRows(r, n) * b;
-    } else {
-      dst.middleRows(r, n).noalias() += a.middleRows(r, n) * b;
-    }
+    Product(dst.middleRows(r, n), false, Op(a.middleRows(r, n)), trans_b, Op(b), overwrite);
     epilogue(r, n);
   }
 }
 
-template <typename Dst, typename A, typename B>
-void TallProduct(Dst& dst, const A& a, const B& b, bool overwrite) {
-  TallProduct(dst, a, b, overwrite, [](Index, Index) {});
+template <typename T>
+void TallProduct(Mat<T>& dst, const Mat<T>& a, const Mat<T>& b, bool trans_b, bool overwrite) {
+  TallProduct(dst, a, b, trans_b, overwrite, [](Index, Index) {});
 }
 
 template <typename T>
@@ -109,16 +133,12 @@ void MatMulBackward(Tape<T>& tape, Node<T>& n) {
   bool ow = false;
   if (tape.requires_grad(n.in[0])) {
     Mat<T>& ga = tape.GradFor(n.in[0], &ow);
-    TallProduct(ga, n.grad, b.transpose(), ow);
+    TallProduct(ga, n.grad, b, true, ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.cols());
   }
   if (tape.requires_grad(n.in[1])) {
     Mat<T>& gb = tape.GradFor(n.in[1], &ow);
-    if (ow) {
-      gb.noalias() = a.transpose() * n.grad;
-    } else {
-      gb.noalias() += a.transpose() * n.grad;
-    }
+    Product(gb, true, Op(a), false, Op(n.grad), ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.cols());
   }
 }
@@ -131,16 +151,12 @@ void MatMulNTBackwardWith(Tape<T>& tape, Node<T>& n, const Mat<T>& g) {
   bool ow = false;
   if (tape.requires_grad(n.in[0])) {
     Mat<T>& ga = tape.GradFor(n.in[0], &ow);
-    TallProduct(ga, g, b, ow);
+    TallProduct(ga, g, b, false, ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.rows());
   }
   if (tape.requires_grad(n.in[1])) {
     Mat<T>& gb = tape.GradFor(n.in[1], &ow);
-    if (ow) {
-      gb.noalias() = g.transpose() * a;
-    } else {
-      gb.noalias() += g.transpose() * a;
-    }
+    Product(gb, true, Op(g), false, Op(a), ow);
     tape.AddGemmFlops(a.rows(), a.cols(), b.rows());
   }
 }
@@ -528,17 +544,17 @@ void GruBackward(Tape<T>& tape, Node<T>& n) {
     d.rightCols(hidden).array() *= r;
     if (t > 0 || need_h0) {
       carry.array() *= z;
-      carry.noalias() += d * w;
+      Product(carry, false, Op(d), false, Op(w), false);
       tape.AddGemmFlops(rows, hidden, 3 * hidden);
     }
   }
   if (need_h0) tape.AccumulateGrad(n.in[3], carry);
   if (tape.requires_grad(n.in[1])) {
     Mat<T>& gw = tape.ZeroedGrad(n.in[1]);
-    gw.noalias() += dgh.middleRows(0, rows).transpose() * h0;
+    Product(gw, true, Op(dgh.middleRows(0, rows)), false, Op(h0), false);
     if (steps > 1) {
-      gw.noalias() += dgh.middleRows(rows, (steps - 1) * rows).transpose() *
-                      hs.middleRows(0, (steps - 1) * rows);
+      Product(gw, true, Op(dgh.middleRows(rows, (steps - 1) * rows)), false,
+              Op(hs.middleRows(0, (steps - 1) * rows)), false);
     }
     tape.AddGemmFlops(3 * hidden, hidden, steps * rows);
   }
@@ -793,7 +809,7 @@ Var<T> MatMul(Var<T> a, Var<T> b) {
   Var<T> out = tape.NewNode(&MatMulBackward<T>, {a, b});
   Mat<T>& y = NodeOf(out).value;
   y.resize(a.rows(), b.cols());
-  TallProduct(y, a.value(), b.value(), true);
+  TallProduct(y, a.value(), b.value(), false, true);
   tape.AddGemmFlops(a.rows(), b.cols(), a.cols());
   return out;
 }
@@ -806,7 +822,7 @@ Var<T> MatMulNT(Var<T> a, Var<T> b) {
   Var<T> out = tape.NewNode(&MatMulNTBackward<T>, {a, b});
   Mat<T>& y = NodeOf(out).value;
   y.resize(a.rows(), b.rows());
-  TallProduct(y, a.value(), b.value().transpose(), true);
+  TallProduct(y, a.value(), b.value(), true, true);
   tape.AddGemmFlops(a.rows(), b.rows(), a.cols());
   return out;
 }
@@ -828,7 +844,7 @@ Var<T> LinearOp(Var<T> x, Var<T> w, Var<T> bias, Activation act) {
   Mat<T>& y = n.value;
   y.resize(x.rows(), w.rows());
   const Mat<T>* b = bias.valid() ? &bias.value() : nullptr;
-  TallProduct(y, x.value(), w.value().transpose(), true, [&](Index r, Index count) {
+  TallProduct(y, x.value(), w.value(), true, true, [&](Index r, Index count) {
     auto block = y.middleRows(r, count);
     if (b != nullptr && relu) {
       block = (block.rowwise() + b->row(0)).cwiseMax(T(0));
@@ -1257,7 +1273,7 @@ Var<T> GruRecurrence(Var<T> gi, Var<T> w_hh, Var<T> b_hh, Var<T> h0, Index steps
   for (Index t = 0; t < steps; ++t) {
     const auto hprev = t == 0 ? h0v.middleRows(0, rows) : hs.middleRows((t - 1) * rows, rows);
     auto ght = gh.middleRows(t * rows, rows);
-    ght.noalias() = hprev * w.transpose();
+    Product(ght, false, Op(hprev), true, Op(w), true);
     ght.rowwise() += bias;
     const auto git = giv.middleRows(t * rows, rows);
     auto a = act.middleRows(t * rows, rows);
