@@ -8,7 +8,9 @@
 // Debian's /usr/bin/python3) and prints the ratio.
 //
 // Usage: bench_learner_step [repeats (default 10)] [--no-torch] [agents=N actions=A obs=O
-//        state=S max_t=T batch=B] (other sizes than 5m_vs_6m skip the PyTorch side)
+//        state=S max_t=T batch=B threads=K] (other sizes than 5m_vs_6m, and threads, skip the
+//        PyTorch side; with threads > 1 compare the wall-clock figures, the thread CPU time is
+//        the calling thread's alone)
 // Each side reports the median of its steps after warm-up in wall-clock and in thread CPU time;
 // the summary compares CPU times (this thread's for C++, the Python process's for PyTorch; both
 // single-threaded), which stay comparable when other processes share the machine. The last line is
@@ -34,7 +36,7 @@ namespace {
 
 // Sizes (5m_vs_6m by default; key=value arguments change them, e.g. for combat/3m:
 // agents=3 actions=9 obs=30 state=48 max_t=60).
-int kAgents = 5, kActions = 12, kObs = 55, kState = 98, kBatch = 32, kMaxT = 70;
+int kAgents = 5, kActions = 12, kObs = 55, kState = 98, kBatch = 32, kMaxT = 70, kThreads = 1;
 
 double NowMs() {
   return std::chrono::duration<double, std::milli>(
@@ -91,6 +93,7 @@ int Main(int argc, char** argv) {
       if (key == "state") kState = value;
       if (key == "max_t") kMaxT = value;
       if (key == "batch") kBatch = value;
+      if (key == "threads") kThreads = value;
       torch = false;  // the PyTorch side runs the 5m_vs_6m sizes only
     } else {
       repeats = std::max(1, std::atoi(argv[k]));
@@ -106,6 +109,7 @@ int Main(int argc, char** argv) {
   AgentConfig agent;  // CADP, head path, hidden 64, 4 heads x 32
   MixerConfig mixer;  // QMIX, embed 32
   LearnerConfig learner;
+  learner.threads = kThreads;
   PruningConfig pruning;
   auto l = QLearner::Create(agent, mixer, learner, pruning, spec, 1);
   if (!l.ok()) {

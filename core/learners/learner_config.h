@@ -25,9 +25,13 @@ struct LearnerConfig {
   int target_update_interval_episodes = 200;
   double grad_norm_clip = 10.0;
   bool double_q = true;
-  double td_lambda = 0.0;  // 0: 1-step targets; in (0, 1]: TD(lambda) targets
+  double td_lambda = 0.0;     // 0: 1-step targets; in (0, 1]: TD(lambda) targets
   double optim_alpha = 0.99;  // RMSprop smoothing
   double optim_eps = 1e-5;    // RMSprop eps; Adam uses 1e-8 (PyTorch's default)
+  // Shards of the batch per learner step (min(threads, batch_size) contiguous groups of
+  // episodes, each on its own thread where the process' thread cap allows; core/util/parallel.h).
+  // A step's result depends on this count and the GEMM backend, not on which threads ran it.
+  int threads = 1;
 };
 
 struct PruningConfig {

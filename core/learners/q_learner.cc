@@ -1,11 +1,13 @@
 #include "core/learners/q_learner.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "core/nn/ops.h"
 #include "core/util/logging.h"
+#include "core/util/parallel.h"
 #include "core/util/status_macros.h"
 
 namespace cadp {
@@ -45,6 +47,7 @@ absl::StatusOr<std::unique_ptr<BasicQLearner<T>>> BasicQLearner<T>::Create(
   if (!(learner.grad_norm_clip > 0)) {
     return absl::InvalidArgumentError("learner.grad_norm_clip must be positive");
   }
+  if (learner.threads < 1) return absl::InvalidArgumentError("learner.threads must be positive");
   if (learner.optimizer != OptimizerKind::kAdam && learner.optimizer != OptimizerKind::kRmsProp) {
     return absl::InvalidArgumentError("learner.optimizer: unknown optimizer");
   }
@@ -87,6 +90,16 @@ absl::StatusOr<std::unique_ptr<BasicQLearner<T>>> BasicQLearner<T>::Create(
     o.eps = learner.optim_eps;
     l->optimizer_ = std::make_unique<nn::RmsProp<T>>(l->params_, o);
   }
+  const int shards = std::min(learner.threads, learner.batch_size);
+  if (shards > 1) {
+    LearnerConfig one = learner;
+    one.threads = 1;
+    for (int s = 1; s < shards; ++s) {
+      ASSIGN_OR_RETURN(auto replica, Create(agent, mixer, one, pruning, spec, seed));
+      l->replicas_.push_back(std::move(replica));
+    }
+    l->shard_batches_.resize(shards);
+  }
   l->UpdateTargets();
   return l;
 }
@@ -104,6 +117,12 @@ template <typename T>
 void BasicQLearner<T>::UpdateTargets() {
   CADP_CHECK(nn::CopyParameterValues(agent_params_, target_agent_params_).ok());
   if (mixer_) CADP_CHECK(nn::CopyParameterValues(mixer_params_, target_mixer_params_).ok());
+  for (auto& r : replicas_) {
+    CADP_CHECK(nn::CopyParameterValues(target_agent_params_, r->target_agent_params_).ok());
+    if (mixer_) {
+      CADP_CHECK(nn::CopyParameterValues(target_mixer_params_, r->target_mixer_params_).ok());
+    }
+  }
 }
 
 template <typename T>
@@ -136,6 +155,12 @@ absl::Status BasicQLearner<T>::Load(const nn::TensorArchive& archive) {
   }
   RETURN_IF_ERROR(optimizer_->LoadState(archive, "learner.optimizer"));
   train_steps_ = steps;
+  for (auto& r : replicas_) {  // online weights are copied at every step
+    RETURN_IF_ERROR(nn::CopyParameterValues(target_agent_params_, r->target_agent_params_));
+    if (mixer_) {
+      RETURN_IF_ERROR(nn::CopyParameterValues(target_mixer_params_, r->target_mixer_params_));
+    }
+  }
   return absl::OkStatus();
 }
 
@@ -285,6 +310,104 @@ void BasicQLearner<T>::ComputeTargets(const EpisodeBatch& batch) {
 
 template <typename T>
 LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, double pruning_weight) {
+  if (replicas_.empty()) return ComputeShard(batch, pruning_weight, nullptr);
+  return ComputeSharded(batch, pruning_weight);
+}
+
+namespace {
+
+// Valid transitions of episodes [b0, b1): filled and no terminal step before (the TD mask).
+int64_t ValidTransitions(const EpisodeBatch& batch, int b0, int b1) {
+  int64_t valid = 0;
+  for (int b = b0; b < b1; ++b) {
+    for (int t = 0; t < batch.max_t; ++t) {
+      const size_t bt = static_cast<size_t>(b) * batch.max_t + t;
+      if (batch.filled[bt]) ++valid;
+      if (batch.terminated[bt]) break;
+    }
+  }
+  return valid;
+}
+
+// Episodes [b0, b1) of `batch` into *out (same max_t; the layouts are episode-major, so each
+// buffer is one contiguous range).
+void CopyEpisodes(const EpisodeBatch& batch, int b0, int b1, EpisodeBatch* out) {
+  out->batch_size = b1 - b0;
+  out->max_t = batch.max_t;
+  out->n_agents = batch.n_agents;
+  out->obs_size = batch.obs_size;
+  out->state_size = batch.state_size;
+  out->n_actions = batch.n_actions;
+  auto range = [&](const auto& from, auto& to) {
+    const size_t per = from.size() / static_cast<size_t>(batch.batch_size);
+    to.assign(from.begin() + static_cast<ptrdiff_t>(per * b0),
+              from.begin() + static_cast<ptrdiff_t>(per * b1));
+  };
+  range(batch.obs, out->obs);
+  range(batch.state, out->state);
+  range(batch.avail_actions, out->avail_actions);
+  range(batch.actions, out->actions);
+  range(batch.reward, out->reward);
+  range(batch.terminated, out->terminated);
+  range(batch.filled, out->filled);
+}
+
+}  // namespace
+
+template <typename T>
+LearnerStats BasicQLearner<T>::ComputeSharded(const EpisodeBatch& batch, double pruning_weight) {
+  const int shards = static_cast<int>(replicas_.size()) + 1;
+  const int B = batch.batch_size;
+  CADP_CHECK(B > 0) << "QLearner: empty batch";
+  // Contiguous, near-equal groups of episodes (fewer shards than requested for a small batch).
+  const int used = std::min(shards, B);
+  std::vector<int> first(used + 1);
+  for (int s = 0; s <= used; ++s) first[s] = static_cast<int>(static_cast<int64_t>(B) * s / used);
+  const int64_t valid = ValidTransitions(batch, 0, B);
+  std::vector<ShardWeights> weights(used);
+  for (int s = 0; s < used; ++s) {
+    CopyEpisodes(batch, first[s], first[s + 1], &shard_batches_[s]);
+    weights[s].transitions =
+        valid > 0 ? static_cast<double>(ValidTransitions(batch, first[s], first[s + 1])) / valid
+                  : 0.0;
+    weights[s].episodes = static_cast<double>(first[s + 1] - first[s]) / B;
+  }
+  for (int s = 1; s < used; ++s) {
+    CADP_CHECK(nn::CopyParameterValues(params_, replicas_[s - 1]->params_).ok());
+  }
+  std::vector<LearnerStats> part(used);
+  ParallelShards(used, [&](int s) {
+    BasicQLearner& shard = s == 0 ? *this : *replicas_[s - 1];
+    part[s] = shard.ComputeShard(shard_batches_[s], pruning_weight, &weights[s]);
+  });
+  // The gradients of the weighted shard losses add up to the batch loss's, in shard order.
+  for (int s = 1; s < used; ++s) {
+    const nn::ParameterList<T>& from = replicas_[s - 1]->params_;
+    for (size_t p = 0; p < params_.size(); ++p) params_[p].param->grad += from[p].param->grad;
+  }
+  LearnerStats stats;
+  stats.self_confidence = 0;
+  for (int s = 0; s < used; ++s) {
+    const double w = weights[s].transitions;
+    stats.td_loss += w * part[s].td_loss;
+    stats.pruning_loss += w * part[s].pruning_loss;
+    stats.mixer_regularizer += weights[s].episodes * part[s].mixer_regularizer;
+    stats.td_error_abs += w * part[s].td_error_abs;
+    stats.q_taken_mean += w * part[s].q_taken_mean;
+    stats.target_mean += w * part[s].target_mean;
+    stats.self_confidence += w * part[s].self_confidence;
+  }
+  if (valid == 0) stats.self_confidence = 1.0;
+  stats.loss = stats.td_loss + stats.mixer_regularizer +
+               (agent_config_.kind == AgentKind::kCadp ? pruning_weight * stats.pruning_loss : 0.0);
+  stats.grad_norm = nn::GlobalGradNorm(params_);
+  stats.train_steps = train_steps_;
+  return stats;
+}
+
+template <typename T>
+LearnerStats BasicQLearner<T>::ComputeShard(const EpisodeBatch& batch, double pruning_weight,
+                                            const ShardWeights* weights) {
   PrepareBatch(batch);
   const int B = batch.batch_size, Tm = batch.max_t, N = spec_.n_agents;
   const Index TB = static_cast<Index>(Tm) * B, BN = static_cast<Index>(B) * N;
@@ -310,8 +433,14 @@ LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, doubl
   }
   nn::Var<T> td = nn::Sub(q_tot, tape_.InputRef(&y_));
   nn::Var<T> td_loss = nn::MaskedMean(nn::Square(td), *td_mask);
-  nn::Var<T> loss = td_loss;
-  if (regularizer.valid()) loss = nn::Add(loss, regularizer);
+  // A shard's terms carry its share of the batch's means (ComputeSharded).
+  auto weighted = [&](nn::Var<T> term, double w) {
+    return weights == nullptr ? term : nn::Scale(term, static_cast<T>(w));
+  };
+  nn::Var<T> loss = weighted(td_loss, weights ? weights->transitions : 1.0);
+  if (regularizer.valid()) {
+    loss = nn::Add(loss, weighted(regularizer, weights ? weights->episodes : 1.0));
+  }
 
   LearnerStats stats;
   stats.self_confidence = 1.0;
@@ -337,13 +466,14 @@ LearnerStats BasicQLearner<T>::ComputeGradients(const EpisodeBatch& batch, doubl
     }
     stats.self_confidence = count > 0 ? sum / count : 1.0;
     if (pruning_weight != 0.0) {
-      loss = nn::Add(loss, nn::Scale(pruning, static_cast<T>(pruning_weight)));
+      const double w = pruning_weight * (weights ? weights->transitions : 1.0);
+      loss = nn::Add(loss, nn::Scale(pruning, static_cast<T>(w)));
     }
   }
   nn::ZeroGrad(params_);
   tape_.Backward(loss);
   stats.grad_norm = nn::GlobalGradNorm(params_);
-  stats.loss = static_cast<double>(loss.value()(0, 0));
+  stats.loss = static_cast<double>(loss.value()(0, 0));  // weighted in a shard; recomputed there
   stats.td_loss = static_cast<double>(td_loss.value()(0, 0));
   if (regularizer.valid()) stats.mixer_regularizer = static_cast<double>(regularizer.value()(0, 0));
   const nn::Matrix<T>& qt = q_tot.value();

@@ -19,6 +19,14 @@
 //     or 1/K (kSumAgents, the paper's sum_i KL(e_i || c_i)); QPLEX gets it too (unlike the
 //     authors' code, cadp-reference section 6.3), and QPLEX's attention regularizer;
 //   - zero gradients, backward, clip the global gradient norm, Adam or RMSprop step.
+// With learner.threads = S > 1 the batch is cut into S contiguous groups of episodes; shard s runs
+// the online and target unrolls, the loss and its backward on its own replica of the networks
+// (values copied from the learner's before each step), with its loss terms weighted by its share
+// (valid transitions for the TD and pruning terms, episodes for QPLEX's regularizer), so that the
+// gradients, summed over the shards in shard order, are the whole batch's. Every episode-level
+// computation (GRU, attention, mixer, double-Q argmax, TD(lambda)) is per episode, so only the
+// summation order differs from one shard: a step is bit-reproducible for a given S and backend,
+// and equal to the one-shard step to rounding.
 // UpdateTargets() copies agent and mixer into the target networks (the runtime calls it every
 // target_update_interval_episodes episodes).
 //
@@ -114,6 +122,16 @@ class BasicQLearner {
 
  private:
   BasicQLearner() = default;
+  // The loss weights of one shard of a sharded step (nullptr in ComputeShard: unweighted).
+  struct ShardWeights {
+    double transitions = 1;  // the shard's valid transitions over the batch's
+    double episodes = 1;     // the shard's episodes over the batch's
+  };
+  // The loss of `batch` and its gradients, left in this learner's parameters (zeroed first);
+  // stats unweighted.
+  LearnerStats ComputeShard(const EpisodeBatch& batch, double pruning_weight,
+                            const ShardWeights* weights);
+  LearnerStats ComputeSharded(const EpisodeBatch& batch, double pruning_weight);
   void PrepareBatch(const EpisodeBatch& batch);
   void ComputeTargets(const EpisodeBatch& batch);
   // Q_tot of the taken actions at slots 0..T-1 (the taken Q [TB, N] itself for IQL), from the
@@ -138,6 +156,10 @@ class BasicQLearner {
   nn::Matrix<T> mask_, mask_agents_, reward_, terminated_, y_;
   nn::Matrix<T> target_agent_qs_, target_max_qs_, next_onehot_, cur_onehot_, max_qs_, target_tot_;
   std::vector<int> actions_idx_, next_actions_, diag_idx_;
+
+  // Shards 1..S-1 of a sharded step (shard 0 is this learner), and their sub-batches.
+  std::vector<std::unique_ptr<BasicQLearner>> replicas_;
+  std::vector<EpisodeBatch> shard_batches_;
 };
 
 using QLearner = BasicQLearner<float>;

@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 #include <vector>
+
+#include "core/util/logging.h"
+#include "core/util/parallel.h"
 
 namespace cadp {
 namespace {
@@ -157,6 +161,77 @@ TEST(QLearnerTest, LossGradientsMatchFiniteDifferences) {
       }
     }
     EXPECT_LT(worst, 1e-6) << where << " mixer " << static_cast<int>(s.mixer.kind);
+  }
+}
+
+// A sharded step (learner.threads > 1) computes the whole batch's loss and gradient: in double
+// the shards' weighted gradients, summed, equal the one-shard gradient to rounding, for every
+// agent and mixer (QPLEX's regularizer included), with uneven shards (7 episodes in 2 and 3).
+TEST(QLearnerTest, ShardedGradientsEqualTheOneShardGradients) {
+  const EnvironmentSpec spec = SmallSpec();
+  const EpisodeBatch batch = RandomBatch(spec, 7, 5, 13);
+  for (const Configs& s : AllConfigs()) {
+    auto one = BasicQLearner<double>::Create(s.agent, s.mixer, s.learner, s.pruning, spec, 4);
+    ASSERT_TRUE(one.ok()) << one.status();
+    const LearnerStats want = (*one)->ComputeGradients(batch, 0.7);
+    for (int threads : {2, 3}) {
+      LearnerConfig lc = s.learner;
+      lc.threads = threads;
+      auto sharded = BasicQLearner<double>::Create(s.agent, s.mixer, lc, s.pruning, spec, 4);
+      ASSERT_TRUE(sharded.ok()) << sharded.status();
+      const LearnerStats got = (*sharded)->ComputeGradients(batch, 0.7);
+      const std::string what = "mixer " + std::to_string(static_cast<int>(s.mixer.kind)) +
+                               " threads " + std::to_string(threads);
+      EXPECT_NEAR(got.loss, want.loss, 1e-12) << what;
+      EXPECT_NEAR(got.td_loss, want.td_loss, 1e-12) << what;
+      EXPECT_NEAR(got.pruning_loss, want.pruning_loss, 1e-12) << what;
+      EXPECT_NEAR(got.mixer_regularizer, want.mixer_regularizer, 1e-12) << what;
+      EXPECT_NEAR(got.grad_norm, want.grad_norm, 1e-10) << what;
+      EXPECT_NEAR(got.q_taken_mean, want.q_taken_mean, 1e-12) << what;
+      EXPECT_NEAR(got.td_error_abs, want.td_error_abs, 1e-12) << what;
+      EXPECT_NEAR(got.self_confidence, want.self_confidence, 1e-12) << what;
+      const auto& a = (*one)->parameters();
+      const auto& b = (*sharded)->parameters();
+      ASSERT_EQ(a.size(), b.size());
+      for (size_t k = 0; k < a.size(); ++k) {
+        const double scale = std::max(1.0, a[k].param->grad.cwiseAbs().maxCoeff());
+        EXPECT_LT((a[k].param->grad - b[k].param->grad).cwiseAbs().maxCoeff() / scale, 1e-12)
+            << a[k].name << " " << what;
+      }
+    }
+  }
+}
+
+// Float32, two shards: training steps match the one-shard learner's to float rounding, and are
+// bit-identical run to run, whether the shards ran on two threads or one after another.
+TEST(QLearnerTest, TwoShardsAreBitReproducibleAndCloseToOne) {
+  const EnvironmentSpec spec = SmallSpec();
+  Configs s = AllConfigs()[2];  // QMIX, recurrent advice path, TD(lambda)
+  auto make = [&](int threads) {
+    LearnerConfig lc = s.learner;
+    lc.threads = threads;
+    auto l = QLearner::Create(s.agent, s.mixer, lc, s.pruning, spec, 6);
+    CADP_CHECK(l.ok()) << l.status();
+    return *std::move(l);
+  };
+  auto train = [&](QLearner& l) {
+    for (int step = 0; step < 4; ++step) l.Train(RandomBatch(spec, 8, 5, 100 + step), 0.5);
+  };
+  auto one = make(1), first = make(2), second = make(2), serial = make(2);
+  train(*one);
+  train(*first);
+  train(*second);
+  const int cap = LearnerThreadCap();
+  SetLearnerThreadCap(1);  // both shards on the calling thread
+  train(*serial);
+  SetLearnerThreadCap(cap);
+  for (size_t k = 0; k < one->parameters().size(); ++k) {
+    const auto& v1 = one->parameters()[k].param->value;
+    const auto& v2 = first->parameters()[k].param->value;
+    const std::string name = one->parameters()[k].name;
+    EXPECT_TRUE(v2 == second->parameters()[k].param->value) << name;
+    EXPECT_TRUE(v2 == serial->parameters()[k].param->value) << name;
+    EXPECT_LT((v1 - v2).cwiseAbs().maxCoeff(), 1e-5f) << name;
   }
 }
 

@@ -1,4 +1,4 @@
-add_library(cadp_util json.cc logging.cc)
+add_library(cadp_util json.cc logging.cc parallel.cc)
 target_link_libraries(cadp_util PUBLIC absl::status absl::statusor absl::strings absl::str_format
                       absl::synchronization absl::time Threads::Threads)
 cadp_warnings(cadp_util)
