@@ -16,6 +16,7 @@
 #include "absl/flags/usage.h"
 #include "absl/time/time.h"
 #include "core/util/logging.h"
+#include "core/util/parallel.h"
 #include "server/server.h"
 
 ABSL_FLAG(std::string, address, "127.0.0.1:50051",
@@ -27,6 +28,9 @@ ABSL_FLAG(int, max_environments, 1024,
 ABSL_FLAG(int, max_message_bytes, 64 << 20, "Largest request or response in bytes.");
 ABSL_FLAG(std::string, log_level, "info", "debug, info, warning or error.");
 ABSL_FLAG(int, max_runs, 4, "Most training runs running at once (RESOURCE_EXHAUSTED beyond).");
+ABSL_FLAG(int, max_learner_threads, 0,
+          "Most threads all training runs' learner steps use together; also the learner.threads "
+          "a run gets when its config leaves it 0. 0: this machine's hardware threads.");
 ABSL_FLAG(int64_t, max_run_memory_mb, 0,
           "Most memory one training run may need, estimated at CreateRun (RESOURCE_EXHAUSTED "
           "beyond); 0: three quarters of this machine's memory.");
@@ -54,6 +58,10 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  if (const int threads = absl::GetFlag(FLAGS_max_learner_threads); threads > 0) {
+    cadp::SetLearnerThreadCap(threads);
+  }
 
   cadp::ServerOptions options;
   options.address = absl::GetFlag(FLAGS_address);

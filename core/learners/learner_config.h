@@ -31,7 +31,8 @@ struct LearnerConfig {
   // Shards of the batch per learner step (min(threads, batch_size) contiguous groups of
   // episodes, each on its own thread where the process' thread cap allows; core/util/parallel.h).
   // A step's result depends on this count and the GEMM backend, not on which threads ran it.
-  int threads = 1;
+  // 0: resolved by Run::Create to the process' learner thread cap (QLearner::Create: one).
+  int threads = 0;
 };
 
 struct PruningConfig {

@@ -47,7 +47,7 @@ absl::StatusOr<std::unique_ptr<BasicQLearner<T>>> BasicQLearner<T>::Create(
   if (!(learner.grad_norm_clip > 0)) {
     return absl::InvalidArgumentError("learner.grad_norm_clip must be positive");
   }
-  if (learner.threads < 1) return absl::InvalidArgumentError("learner.threads must be positive");
+  if (learner.threads < 0) return absl::InvalidArgumentError("learner.threads must be >= 0");
   if (learner.optimizer != OptimizerKind::kAdam && learner.optimizer != OptimizerKind::kRmsProp) {
     return absl::InvalidArgumentError("learner.optimizer: unknown optimizer");
   }
@@ -90,7 +90,7 @@ absl::StatusOr<std::unique_ptr<BasicQLearner<T>>> BasicQLearner<T>::Create(
     o.eps = learner.optim_eps;
     l->optimizer_ = std::make_unique<nn::RmsProp<T>>(l->params_, o);
   }
-  const int shards = std::min(learner.threads, learner.batch_size);
+  const int shards = std::min(std::max(learner.threads, 1), learner.batch_size);
   if (shards > 1) {
     LearnerConfig one = learner;
     one.threads = 1;

@@ -168,6 +168,7 @@ const std::vector<Field>& Fields() {
       DoubleField("learner.td_lambda", CADP_M(learner.td_lambda)),
       DoubleField("learner.optim_alpha", CADP_M(learner.optim_alpha)),
       DoubleField("learner.optim_eps", CADP_M(learner.optim_eps)),
+      IntField("learner.threads", CADP_M(learner.threads)),
       DoubleField("exploration.epsilon_start", CADP_M(exploration.epsilon_start)),
       DoubleField("exploration.epsilon_finish", CADP_M(exploration.epsilon_finish)),
       IntField("exploration.epsilon_anneal_t_env", CADP_M(exploration.epsilon_anneal_t_env)),
@@ -302,6 +303,9 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
     return bad("learner.target_update_interval_episodes", "must be positive");
   }
   if (c.learner.grad_norm_clip <= 0) return bad("learner.grad_norm_clip", "must be positive");
+  if (c.learner.threads < 0 || c.learner.threads > 256) {
+    return bad("learner.threads", "must be in [0, 256] (0: as many as the learner thread cap)");
+  }
   if (c.learner.td_lambda < 0 || c.learner.td_lambda > 1) {
     return bad("learner.td_lambda", "must be in [0, 1]");
   }
@@ -327,23 +331,19 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
   // Upper bounds, generous against PyMARL's configs (hidden 64, batch 32, buffer 5000), so that a
   // typo gets an error rather than an allocation of terabytes; Run::Create then checks the
   // memory the sizes add up to.
-  for (auto [path, v, most] : {std::tuple{"agent.hidden_dim", c.agent.hidden_dim, 4096},
-                               std::tuple{"agent.attention_heads", c.agent.attention_heads, 64},
-                               std::tuple{"agent.attention_embed_dim", c.agent.attention_embed_dim,
-                                          4096},
-                               std::tuple{"mixer.embed_dim", c.mixer.embed_dim, 4096},
-                               std::tuple{"mixer.hypernet_embed", c.mixer.hypernet_embed, 4096},
-                               std::tuple{"mixer.qplex_attention_heads",
-                                          c.mixer.qplex_attention_heads, 64},
-                               std::tuple{"mixer.qplex_attention_embed",
-                                          c.mixer.qplex_attention_embed, 4096},
-                               std::tuple{"mixer.qplex_adv_hypernet_embed",
-                                          c.mixer.qplex_adv_hypernet_embed, 4096},
-                               std::tuple{"mixer.qplex_num_kernel", c.mixer.qplex_num_kernel, 64},
-                               std::tuple{"learner.batch_size", c.learner.batch_size, 4096},
-                               std::tuple{"learner.buffer_size", c.learner.buffer_size, 1000000},
-                               std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes,
-                                          100000}}) {
+  for (auto [path, v, most] :
+       {std::tuple{"agent.hidden_dim", c.agent.hidden_dim, 4096},
+        std::tuple{"agent.attention_heads", c.agent.attention_heads, 64},
+        std::tuple{"agent.attention_embed_dim", c.agent.attention_embed_dim, 4096},
+        std::tuple{"mixer.embed_dim", c.mixer.embed_dim, 4096},
+        std::tuple{"mixer.hypernet_embed", c.mixer.hypernet_embed, 4096},
+        std::tuple{"mixer.qplex_attention_heads", c.mixer.qplex_attention_heads, 64},
+        std::tuple{"mixer.qplex_attention_embed", c.mixer.qplex_attention_embed, 4096},
+        std::tuple{"mixer.qplex_adv_hypernet_embed", c.mixer.qplex_adv_hypernet_embed, 4096},
+        std::tuple{"mixer.qplex_num_kernel", c.mixer.qplex_num_kernel, 64},
+        std::tuple{"learner.batch_size", c.learner.batch_size, 4096},
+        std::tuple{"learner.buffer_size", c.learner.buffer_size, 1000000},
+        std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes, 100000}}) {
     if (v > most) return bad(path, absl::StrCat("must be at most ", most, ", got ", v));
   }
   return absl::OkStatus();

@@ -24,6 +24,7 @@ namespace {
 
 TEST(RunLearningTest, CadpOn3mWinsAndPrunesToTheIdentity) {
   RunConfig c = *PresetConfig("qmix_cadp", "combat/3m");
+  c.learner.threads = 1;  // the learning bar was set with one learner thread
   c.t_max = 40000;
   c.seed = 1;
   c.exploration.epsilon_anneal_t_env = 10000;

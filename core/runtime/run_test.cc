@@ -10,6 +10,7 @@
 #include "absl/synchronization/notification.h"
 #include "core/envs/registry.h"
 #include "core/runtime/presets.h"
+#include "core/util/parallel.h"
 #include "gtest/gtest.h"
 
 namespace cadp {
@@ -33,6 +34,7 @@ RunConfig SmallConfig(int64_t t_max) {
   c.log_interval_t_env = 1;  // a record per iteration: every learner step is compared
   c.checkpoint.interval_t_env = 400;
   c.checkpoint.keep = 20;
+  c.learner.threads = 1;  // tests run one learner thread unless they test threading
   return c;
 }
 
@@ -113,10 +115,12 @@ TEST(RunTest, TrainsToTMaxWithTheMetricsSchema) {
 
 // The bit-exact continuation of design section 6: with the replay buffer in the checkpoint, a run
 // restored from a checkpoint produces exactly the learner losses of the run that never stopped.
-TEST(RunTest, RestoredFromACheckpointWithReplayIsBitIdentical) {
+void ExpectRestoredRunIsBitIdentical(int learner_threads) {
   RunConfig c = SmallConfig(1400);
   c.checkpoint.include_replay = true;
-  const std::string dir_a = TempDir("exact_a"), dir_b = TempDir("exact_b");
+  c.learner.threads = learner_threads;
+  const std::string tag = std::to_string(learner_threads);
+  const std::string dir_a = TempDir("exact_a" + tag), dir_b = TempDir("exact_b" + tag);
   auto a = Run::Create("a", c, dir_a, "qmix_cadp");
   ASSERT_TRUE(a.ok()) << a.status();
   ASSERT_TRUE((*a)->Start().ok());
@@ -154,6 +158,33 @@ TEST(RunTest, RestoredFromACheckpointWithReplayIsBitIdentical) {
     }
   }
   EXPECT_GT(compared, 50);
+}
+
+TEST(RunTest, RestoredFromACheckpointWithReplayIsBitIdentical) {
+  ExpectRestoredRunIsBitIdentical(1);
+}
+
+// The same with the learner step on two threads (learner.threads = 2; shards of the batch).
+TEST(RunTest, TwoLearnerThreadsRestoredFromACheckpointAreBitIdentical) {
+  ExpectRestoredRunIsBitIdentical(2);
+}
+
+// learner.threads 0 is resolved when the run is created (to the learner thread cap) and stored
+// in config.json, so that a restore elsewhere uses the same count.
+TEST(RunTest, LearnerThreadsAreResolvedAtCreateAndStored) {
+  RunConfig c = SmallConfig(100);
+  c.learner.threads = 0;
+  const int cap = LearnerThreadCap();
+  SetLearnerThreadCap(3);
+  const std::string dir = TempDir("threads");
+  auto run = Run::Create("t", c, dir, "qmix_cadp");
+  SetLearnerThreadCap(cap);
+  ASSERT_TRUE(run.ok()) << run.status();
+  EXPECT_EQ((*run)->config().learner.threads, 3);
+  run->reset();
+  auto opened = Run::Open("t", dir);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  EXPECT_EQ((*opened)->config().learner.threads, 3);
 }
 
 TEST(RunTest, PauseResumeStopAndManualPhase) {
