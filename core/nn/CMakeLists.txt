@@ -11,6 +11,8 @@ add_library(cadp_nn
 target_link_libraries(cadp_nn PUBLIC cadp_util Eigen3::Eigen absl::status absl::statusor
                       absl::strings)
 cadp_warnings(cadp_nn)
+# Eigen never threads by itself (it would with -fopenmp anywhere): our own pool owns the cores.
+target_compile_definitions(cadp_nn PUBLIC EIGEN_DONT_PARALLELIZE)
 
 # GEMM backends (gemm.h). Debian: libdnnl-dev (oneDNN 2.6 on OpenMP, one thread per caller), which
 # `auto` uses where found, and libopenblas-dev (its pthread variant, run on one thread), which
@@ -39,9 +41,11 @@ endif()
 if(CADP_GEMM STREQUAL "auto" OR CADP_GEMM STREQUAL "onednn")
   find_package(dnnl CONFIG QUIET)
   if(dnnl_FOUND)
+    # The OpenMP runtime's library only (gemm.cc sets its team size): compiling with -fopenmp
+    # would also let Eigen start OpenMP teams of its own inside our threads.
     find_package(OpenMP REQUIRED)
     set(CADP_HAVE_ONEDNN 1)
-    target_link_libraries(cadp_nn PRIVATE DNNL::dnnl OpenMP::OpenMP_CXX)
+    target_link_libraries(cadp_nn PRIVATE DNNL::dnnl ${OpenMP_CXX_LIBRARIES})
   elseif(CADP_GEMM STREQUAL "onednn")
     message(FATAL_ERROR "CADP_GEMM=onednn: oneDNN not found (apt-get install libdnnl-dev)")
   endif()

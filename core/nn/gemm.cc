@@ -74,11 +74,16 @@ void OneDnnGemm(bool trans_a, bool trans_b, Index m, Index n, Index k, const flo
 #endif
 
 std::atomic<std::vector<GemmShape>*> shape_log{nullptr};
+std::atomic<int> backend_override{-1};  // a GemmBackend, or -1
 std::mutex shape_log_mutex;
 
 }  // namespace
 
 void SetGemmShapeLog(std::vector<GemmShape>* log) { shape_log.store(log); }
+
+void OverrideGemmBackend(std::optional<GemmBackend> backend) {
+  backend_override.store(backend ? static_cast<int>(*backend) : -1);
+}
 
 std::string_view GemmBackendName(GemmBackend backend) {
   switch (backend) {
@@ -165,8 +170,10 @@ void Gemm<float>(bool trans_a, bool trans_b, Index m, Index n, Index k, const fl
     std::lock_guard<std::mutex> lock(shape_log_mutex);
     log->push_back({trans_a, trans_b, m, n, k});
   }
-  GemmWith(ChosenGemmBackend(trans_a, trans_b, m, n, k), trans_a, trans_b, m, n, k, a, lda, b, ldb,
-           beta, c, ldc);
+  const int forced = backend_override.load(std::memory_order_relaxed);
+  GemmWith(
+      forced >= 0 ? static_cast<GemmBackend>(forced) : ChosenGemmBackend(trans_a, trans_b, m, n, k),
+      trans_a, trans_b, m, n, k, a, lda, b, ldb, beta, c, ldc);
 }
 
 template <>

@@ -21,6 +21,7 @@
 #ifndef CADP_CORE_NN_GEMM_H_
 #define CADP_CORE_NN_GEMM_H_
 
+#include <optional>
 #include <string_view>
 #include <vector>
 
@@ -46,6 +47,11 @@ GemmBackend ChosenGemmBackend(bool trans_a, bool trans_b, Index m, Index n, Inde
 template <typename T>
 void Gemm(bool trans_a, bool trans_b, Index m, Index n, Index k, const T* a, Index lda, const T* b,
           Index ldb, T beta, T* c, Index ldc);
+
+// While set, every Gemm<float> call runs on `backend` instead of the chosen one (nullopt: back to
+// the choice); for benchmarks that compare backends in one process (bench_training_throughput's
+// baseline). The backend must be compiled in.
+void OverrideGemmBackend(std::optional<GemmBackend> backend);
 
 // The same on a named backend (for the backend comparison test and benchmarks); the backend
 // must be one of AvailableGemmBackends() (aborts otherwise).
