@@ -1,6 +1,7 @@
 // bench_nn_throughput: forward + backward of the CADP agent's blocks at the learner's sizes
 // (5m_vs_6m: 32 episodes x 5 agents x 71 steps, input 72, hidden 64, 4 heads x 32, 12 actions),
-// float32, single-threaded Eigen, on one reused tape (as the learner runs it).
+// float32, one thread, on one reused tape (as the learner runs it), products on the GEMM backend
+// this build chose (core/nn/gemm.h).
 //
 // Rows are time-major (core/nn/tensor.h): fc1, the GRU input projection, q/k/v, the attention,
 // fc2, the fusion and the Q head each run once over all 71 x 160 rows; only h W_hh^T runs step by
@@ -10,7 +11,11 @@
 // Each figure is the fastest of `repeats` passes (argument 1, default 30) after a warm-up, with
 // the median wall-clock and thread CPU times beside it: on a machine shared with other jobs the
 // wall-clock figures include the time the thread waited for a core, cpu_ms does not. Prints one
-// line per block and ends with the wall-clock summary `whole_pass_ms=X whole_pass_gflops=Y`.
+// line per block and ends with the wall-clock summary `whole_pass_ms=X whole_pass_gflops=Y
+// gemm_gflops=R pass_over_gemm=Y/R gemm=B`: R is the raw rate of the GEMM backend this build
+// chose (CADP_GEMM=B) on the whole pass's own products (each shape timed warm and alone, fastest
+// of the rounds, the rounds interleaved with whole passes), so Y/R says how much of the GEMM's
+// speed the engine keeps once the elementwise work, the attention and the tape are added.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -20,6 +25,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/nn/gemm.h"
 #include "core/nn/gradcheck.h"
 #include "core/nn/layers.h"
 #include "core/nn/ops.h"
@@ -164,10 +170,56 @@ int Main(int argc, char** argv) {
   }
   const Timing whole = Measure(whole_pass, 3, repeats);
   Report("whole_pass_fwd_bwd", whole);
+  // The raw GEMM rate on the whole pass's own products, in rounds interleaved with passes.
+  std::vector<GemmShape> log;
+  SetGemmShapeLog(&log);
+  whole_pass();
+  SetGemmShapeLog(nullptr);
+  std::vector<std::pair<GemmShape, int>> shapes;
+  for (const GemmShape& sh : log) {
+    auto it = std::find_if(shapes.begin(), shapes.end(), [&](auto& p) { return p.first == sh; });
+    if (it == shapes.end()) {
+      shapes.push_back({sh, 1});
+    } else {
+      ++it->second;
+    }
+  }
+  std::vector<double> best(shapes.size(), 1e30);
+  double pass_ms = whole.ms, gemm_flop = 0;
+  for (int round = 0; round < 5; ++round) {
+    for (size_t i = 0; i < shapes.size(); ++i) {
+      const GemmShape& sh = shapes[i].first;
+      const Index ar = sh.trans_a ? sh.k : sh.m, ac = sh.trans_a ? sh.m : sh.k;
+      const Index br = sh.trans_b ? sh.n : sh.k, bc = sh.trans_b ? sh.k : sh.n;
+      std::vector<float> a(ar * ac, 0.5f), b(br * bc, 0.25f), c(sh.m * sh.n, 0.f);
+      const int reps = std::max(3, static_cast<int>(1e-3 * 100e9 / std::max(1.0, sh.flops())));
+      Gemm<float>(sh.trans_a, sh.trans_b, sh.m, sh.n, sh.k, a.data(), ac, b.data(), bc, 0.f,
+                  c.data(), sh.n);
+      const double t0 = NowMs();
+      for (int r = 0; r < reps; ++r) {
+        Gemm<float>(sh.trans_a, sh.trans_b, sh.m, sh.n, sh.k, a.data(), ac, b.data(), bc, 1.f,
+                    c.data(), sh.n);
+      }
+      best[i] = std::min(best[i], (NowMs() - t0) / reps);
+    }
+    pass_ms = std::min(pass_ms, Measure(whole_pass, 0, 3).ms);
+  }
+  double gemm_ms = 0;
+  for (size_t i = 0; i < shapes.size(); ++i) {
+    gemm_ms += shapes[i].second * best[i];
+    gemm_flop += shapes[i].second * shapes[i].first.flops();
+  }
+  const double gemm_gflops = gemm_flop / (gemm_ms * 1e-3) * 1e-9;
+  std::printf("gemm: %zu products of %zu shapes, %.2f GFLOP, %.3f ms at the backend's raw rate\n",
+              log.size(), shapes.size(), gemm_flop * 1e-9, gemm_ms);
   std::printf("rows=%lld steps=%lld tape_nodes=%d\n", static_cast<long long>(kRows),
               static_cast<long long>(kSteps), tape.size());
-  std::printf("whole_pass_ms=%.3f whole_pass_gflops=%.1f\n", whole.ms,
-              whole.gflop / (whole.ms * 1e-3));
+  const double pass_gflops = whole.gflop / (pass_ms * 1e-3);
+  std::printf(
+      "whole_pass_ms=%.3f whole_pass_gflops=%.1f gemm_gflops=%.1f pass_over_gemm=%.2f "
+      "gemm=%s\n",
+      pass_ms, pass_gflops, gemm_gflops, pass_gflops / gemm_gflops,
+      std::string(GemmConfiguration()).c_str());
   return 0;
 }
 
