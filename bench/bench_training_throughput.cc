@@ -14,10 +14,11 @@
 //
 // Between the windows, in the same turns: a learner step of the default configuration on a batch
 // of real episodes (played by an EpisodeRunner with epsilon 1, as a fresh run's are), timed
-// (learner_ms), and each of that step's own products (M, N, K, transpositions; recorded with
-// SetGemmShapeLog) timed warm and alone on the same T threads with the chosen backend: T copies
-// at once, one per thread, as the step's shards run them. The floor is the sum over the products
-// of flops_i / rate_i; gemm_thread_scaling is that aggregate rate on T threads over one thread.
+// (learner_ms: the fastest of the turns' steps, the median printed beside), and each of that step's
+// own products (M, N, K, transpositions; recorded with SetGemmShapeLog) timed warm and alone on the
+// same T threads with the chosen backend: T copies at once, one per thread, as the step's shards
+// run them. The floor is the sum over the products of flops_i / rate_i; gemm_thread_scaling is that
+// aggregate rate on T threads over one thread.
 //
 // Usage: bench_training_throughput [scenario=combat/5m_vs_6m] [seconds=S (default 60)]
 //        [rounds=R (default 4)]
@@ -269,7 +270,7 @@ int Main(int argc, char** argv) {
     for (size_t c = 0; c < configs.size(); ++c) {
       Measure(configs[(c + round) % configs.size()], window);
     }
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < 5; ++k) {
       const double t0 = NowS();
       (*learner)->Train(batch, base.pruning.alpha);
       learner_ms.push_back((NowS() - t0) * 1e3);
@@ -292,12 +293,14 @@ int Main(int argc, char** argv) {
   const double a = configs[1].seconds > 0 ? configs[1].steps / configs[1].seconds : 0;
   const double b = configs[0].seconds > 0 ? configs[0].steps / configs[0].seconds : 0;
   const double e = configs[2].seconds > 0 ? configs[2].steps / configs[2].seconds : 0;
-  const double lms = Median(learner_ms);
+  // The fastest step, as the floor's rates are the fastest timings: on a machine shared with
+  // other jobs both are then the least disturbed figures (the median is printed beside).
+  const double lms = *std::min_element(learner_ms.begin(), learner_ms.end());
   std::printf(
-      "learner step: median %.2f ms over %zu steps; its GEMM floor %.2f ms on %d threads "
-      "(%.1f GFLOP/s), %.2f ms on one (%.1f GFLOP/s)\n",
-      lms, learner_ms.size(), floor_ms, threads, flops / floor_ms * 1e-6, floor_1_ms,
-      flops / floor_1_ms * 1e-6);
+      "learner step: fastest %.2f ms, median %.2f ms over %zu steps; its GEMM floor %.2f "
+      "ms on %d threads (%.1f GFLOP/s), %.2f ms on one (%.1f GFLOP/s)\n",
+      lms, Median(learner_ms), learner_ms.size(), floor_ms, threads, flops / floor_ms * 1e-6,
+      floor_1_ms, flops / floor_1_ms * 1e-6);
   std::printf(
       "scenario=%s env_steps_per_s=%.1f baseline_env_steps_per_s=%.1f ratio=%.2f "
       "two_runs_env_steps_per_s=%.1f learner_ms=%.2f learner_floor_ms=%.2f floor_ratio=%.2f "
