@@ -4,6 +4,7 @@ target_link_libraries(cadp_util PUBLIC absl::status absl::statusor absl::strings
 cadp_warnings(cadp_util)
 
 if(CADP_BUILD_TESTS)
-  cadp_test(NAME util_test SOURCES json_test.cc status_macros_test.cc rng_test.cc LIBS cadp_util
+  cadp_test(NAME util_test SOURCES json_test.cc status_macros_test.cc rng_test.cc parallel_test.cc
+            LIBS cadp_util
             LABELS util)
 endif()
