@@ -1,13 +1,13 @@
 #include "core/runtime/run.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <new>
 #include <optional>
 #include <sstream>
+
+#include <unistd.h>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -16,12 +16,12 @@
 #include "core/envs/registry.h"
 #include "core/learners/episode_batch.h"
 #include "core/learners/q_learner.h"
+#include "core/util/parallel.h"
 #include "core/nn/serialize.h"
 #include "core/runtime/episode_runner.h"
 #include "core/runtime/epsilon_schedule.h"
 #include "core/runtime/replay_buffer.h"
 #include "core/util/logging.h"
-#include "core/util/parallel.h"
 #include "core/util/status_macros.h"
 
 namespace cadp {
@@ -37,18 +37,12 @@ constexpr const char* kEventLog = "events.jsonl";
 
 const char* EventKindName(RunEvent::Kind kind) {
   switch (kind) {
-    case RunEvent::Kind::kProgress:
-      return "progress";
-    case RunEvent::Kind::kEvaluation:
-      return "evaluation";
-    case RunEvent::Kind::kPhaseChange:
-      return "phase_change";
-    case RunEvent::Kind::kCheckpoint:
-      return "checkpoint";
-    case RunEvent::Kind::kFinished:
-      return "finished";
-    case RunEvent::Kind::kFailed:
-      return "failed";
+    case RunEvent::Kind::kProgress: return "progress";
+    case RunEvent::Kind::kEvaluation: return "evaluation";
+    case RunEvent::Kind::kPhaseChange: return "phase_change";
+    case RunEvent::Kind::kCheckpoint: return "checkpoint";
+    case RunEvent::Kind::kFinished: return "finished";
+    case RunEvent::Kind::kFailed: return "failed";
   }
   return "progress";
 }
@@ -64,9 +58,9 @@ std::string EventLine(const RunEvent& e) {
 }
 
 std::optional<RunEvent::Kind> ParseEventKind(const std::string& name) {
-  for (RunEvent::Kind k :
-       {RunEvent::Kind::kProgress, RunEvent::Kind::kEvaluation, RunEvent::Kind::kPhaseChange,
-        RunEvent::Kind::kCheckpoint, RunEvent::Kind::kFinished, RunEvent::Kind::kFailed}) {
+  for (RunEvent::Kind k : {RunEvent::Kind::kProgress, RunEvent::Kind::kEvaluation,
+                           RunEvent::Kind::kPhaseChange, RunEvent::Kind::kCheckpoint,
+                           RunEvent::Kind::kFinished, RunEvent::Kind::kFailed}) {
     if (name == EventKindName(k)) return k;
   }
   return std::nullopt;
@@ -92,12 +86,12 @@ RunMemory EstimateRunMemory(const RunConfig& c, const EnvironmentSpec& spec) {
   m.batch_bytes = static_cast<int64_t>(2 * rows * (n * per_agent + per_step) * sizeof(float));
   // Weights, gradients, two Adam moments, the target copy and the acting snapshot: six copies.
   const double in = spec.obs_size + spec.n_actions + n;
-  const double agent_params =
-      in * h + 3 * 2 * h * h + h * (spec.n_actions + 1) + heads * 3 * h * e + heads * e * h;
+  const double agent_params = in * h + 3 * 2 * h * h + h * (spec.n_actions + 1) +
+                              heads * 3 * h * e + heads * e * h;
   const double hyper = c.mixer.hypernet_layers == 2 ? c.mixer.hypernet_embed : 1.0;
-  const double mixer_params =
-      spec.state_size * hyper * (n + 3) * mixer_embed +
-      c.mixer.qplex_num_kernel * spec.state_size * c.mixer.qplex_adv_hypernet_embed * 3;
+  const double mixer_params = spec.state_size * hyper * (n + 3) * mixer_embed +
+                              c.mixer.qplex_num_kernel * spec.state_size *
+                                  c.mixer.qplex_adv_hypernet_embed * 3;
   m.parameter_bytes = static_cast<int64_t>(6 * (agent_params + mixer_params) * sizeof(float));
   return m;
 }
@@ -310,8 +304,8 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string r
   const std::vector<int64_t> steps = run->CheckpointSteps();
   if (!steps.empty()) {
     // A finished run needs no replay buffer to evaluate, act or export (RestoreRun loads one).
-    const bool final_state =
-        state == RunState::kCompleted || state == RunState::kStopped || state == RunState::kFailed;
+    const bool final_state = state == RunState::kCompleted || state == RunState::kStopped ||
+                             state == RunState::kFailed;
     RETURN_IF_ERROR(run->LoadCheckpoint(
         (fs::path(run->run_dir_) / "checkpoints" / absl::StrCat(steps.back(), ".ckpt")).string(),
         /*load_replay=*/!final_state));
@@ -789,9 +783,9 @@ absl::Status Run::EnsureBuffer() {
   try {
     buffer_ = std::make_unique<ReplayBuffer>(config_.learner.buffer_size, spec_);
   } catch (const std::bad_alloc&) {
-    return absl::ResourceExhaustedError(
-        absl::StrCat("out of memory for the replay buffer (",
-                     ReplayBuffer::Bytes(config_.learner.buffer_size, spec_) >> 20, " MiB)"));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "out of memory for the replay buffer (",
+        ReplayBuffer::Bytes(config_.learner.buffer_size, spec_) >> 20, " MiB)"));
   }
   return absl::OkStatus();
 }
@@ -1027,8 +1021,9 @@ void Run::LoadEvents() {
       auto record = Json::Parse(line);
       if (!record.ok()) break;
       const std::optional<RunEvent::Kind> kind = ParseEventKind((*record)["kind"].string());
-      if (!kind.has_value() || static_cast<int64_t>((*record)["sequence"].number()) !=
-                                   static_cast<int64_t>(events.size())) {
+      if (!kind.has_value() ||
+          static_cast<int64_t>((*record)["sequence"].number()) !=
+              static_cast<int64_t>(events.size())) {
         break;
       }
       RunEvent e;

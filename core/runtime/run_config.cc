@@ -331,19 +331,23 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
   // Upper bounds, generous against PyMARL's configs (hidden 64, batch 32, buffer 5000), so that a
   // typo gets an error rather than an allocation of terabytes; Run::Create then checks the
   // memory the sizes add up to.
-  for (auto [path, v, most] :
-       {std::tuple{"agent.hidden_dim", c.agent.hidden_dim, 4096},
-        std::tuple{"agent.attention_heads", c.agent.attention_heads, 64},
-        std::tuple{"agent.attention_embed_dim", c.agent.attention_embed_dim, 4096},
-        std::tuple{"mixer.embed_dim", c.mixer.embed_dim, 4096},
-        std::tuple{"mixer.hypernet_embed", c.mixer.hypernet_embed, 4096},
-        std::tuple{"mixer.qplex_attention_heads", c.mixer.qplex_attention_heads, 64},
-        std::tuple{"mixer.qplex_attention_embed", c.mixer.qplex_attention_embed, 4096},
-        std::tuple{"mixer.qplex_adv_hypernet_embed", c.mixer.qplex_adv_hypernet_embed, 4096},
-        std::tuple{"mixer.qplex_num_kernel", c.mixer.qplex_num_kernel, 64},
-        std::tuple{"learner.batch_size", c.learner.batch_size, 4096},
-        std::tuple{"learner.buffer_size", c.learner.buffer_size, 1000000},
-        std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes, 100000}}) {
+  for (auto [path, v, most] : {std::tuple{"agent.hidden_dim", c.agent.hidden_dim, 4096},
+                               std::tuple{"agent.attention_heads", c.agent.attention_heads, 64},
+                               std::tuple{"agent.attention_embed_dim", c.agent.attention_embed_dim,
+                                          4096},
+                               std::tuple{"mixer.embed_dim", c.mixer.embed_dim, 4096},
+                               std::tuple{"mixer.hypernet_embed", c.mixer.hypernet_embed, 4096},
+                               std::tuple{"mixer.qplex_attention_heads",
+                                          c.mixer.qplex_attention_heads, 64},
+                               std::tuple{"mixer.qplex_attention_embed",
+                                          c.mixer.qplex_attention_embed, 4096},
+                               std::tuple{"mixer.qplex_adv_hypernet_embed",
+                                          c.mixer.qplex_adv_hypernet_embed, 4096},
+                               std::tuple{"mixer.qplex_num_kernel", c.mixer.qplex_num_kernel, 64},
+                               std::tuple{"learner.batch_size", c.learner.batch_size, 4096},
+                               std::tuple{"learner.buffer_size", c.learner.buffer_size, 1000000},
+                               std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes,
+                                          100000}}) {
     if (v > most) return bad(path, absl::StrCat("must be at most ", most, ", got ", v));
   }
   return absl::OkStatus();
