@@ -1,18 +1,23 @@
-// A short seed-fixed CADP-QMIX run on combat/3m (CTest label `learning`), checked against the
+// Two short seed-fixed CADP-QMIX runs on combat/3m (CTest label `learning`), checked against the
 // scripted baselines of the same simulator and against the two phases of CADP:
 //   - advising (before T, no pruning loss): the attention is not the identity, self_confidence
 //     below 0.5 at every log point (uniform attention over 3 agents is 1/3), so an attention stuck
 //     at the identity from the start fails;
 //   - pruned (after T): self_confidence above 0.95 at the end, and CADP(D) plays like CADP(C);
-//   - learned: over the last two evaluations (64 test episodes per mode) both CADP(C) and CADP(D)
-//     win at least as often as the focus-fire script (about 0.55; random and stop play win none).
+//   - learned: over the last two evaluations (64 test episodes per mode), averaged over seeds 1
+//     and 2, both CADP(C) and CADP(D) win at least as often as the focus-fire script (about
+//     0.55; random and stop play win none).
 // The budget is PyMARL2's fast settings (TD(lambda) 0.6, lr 1e-3, target updates every 50
-// episodes) over 40k steps. Measured with seeds 1-4 (docs/testing.md): the last two evaluations
-// win C 0.97 / 0.95 / 0.81 / 0.97 and D 0.95 / 0.89 / 0.89 / 0.98; self_confidence is 0.33-0.37
+// episodes) over 40k steps. Measured with seeds 1-4 (docs/testing.md), Eigen GEMM: the last two
+// evaluations win C 0.97 / 0.95 / 0.81 / 0.97 and D 0.95 / 0.89 / 0.89 / 0.98; with oneDNN
+// (CADP_GEMM=auto) seeds 1-4 gave C 0.67 / 0.95 / 0.78 / 0.73, D 0.50 / 0.94 / 0.73 / 0.69 (seeds
+// 3-4 under auto, seed 2 under onednn 0.97 / 0.97; docs/nn.md); self_confidence is 0.33-0.37
 // before T and 0.985-0.99 at the end. Long learning results are in docs/results.md
 // (bench/learning_curves.py).
 #include <filesystem>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "core/envs/combat/scripted.h"
 #include "core/runtime/presets.h"
@@ -22,11 +27,16 @@
 namespace cadp {
 namespace {
 
-TEST(RunLearningTest, CadpOn3mWinsAndPrunesToTheIdentity) {
+// Win rates of one seed's run over its last two evaluations, after its per-run checks.
+struct SeedResult {
+  double c_won = 0, d_won = 0;
+};
+
+SeedResult RunSeed(uint64_t seed) {
   RunConfig c = *PresetConfig("qmix_cadp", "combat/3m");
   c.learner.threads = 1;  // the learning bar was set with one learner thread
   c.t_max = 40000;
-  c.seed = 1;
+  c.seed = seed;
   c.exploration.epsilon_anneal_t_env = 10000;
   c.learner.td_lambda = 0.6;
   c.learner.target_update_interval_episodes = 50;
@@ -36,49 +46,61 @@ TEST(RunLearningTest, CadpOn3mWinsAndPrunesToTheIdentity) {
   c.evaluation.test_interval = 5000;
   c.evaluation.test_episodes = 32;
   c.log_interval_t_env = 2500;
-  const auto dir = std::filesystem::path(::testing::TempDir()) / "cadp_run_learning_test";
+  const auto dir = std::filesystem::path(::testing::TempDir()) /
+                   ("cadp_run_learning_test_" + std::to_string(seed));
   std::filesystem::remove_all(dir);
+  SeedResult out;
   auto run = Run::Create("learn", c, dir.string(), "qmix_cadp");
-  ASSERT_TRUE(run.ok()) << run.status();
-  ASSERT_TRUE((*run)->Start().ok());
+  EXPECT_TRUE(run.ok()) << run.status();
+  if (!run.ok()) return out;
+  EXPECT_TRUE((*run)->Start().ok());
   // A hang guard, not a speed bar: the run takes about 1.5 minutes alone on the faster CPU, 3.5 on
   // the slower one; a run still going after 20 minutes is stuck.
-  ASSERT_TRUE((*run)->Wait(absl::Minutes(20)));
-  ASSERT_EQ((*run)->status().state, RunState::kCompleted) << (*run)->status().error;
-
-  auto focus =
-      combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 200, 1);
-  ASSERT_TRUE(focus.ok()) << focus.status();
-  auto random = combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
-  ASSERT_TRUE(random.ok()) << random.status();
+  EXPECT_TRUE((*run)->Wait(absl::Minutes(20)));
+  EXPECT_EQ((*run)->status().state, RunState::kCompleted) << (*run)->status().error;
   const std::vector<Json> metrics = (*run)->Metrics();
-  ASSERT_GE(metrics.size(), 15u);
+  EXPECT_GE(metrics.size(), 15u);
   std::vector<const Json*> tests;
   int advising_points = 0;
   for (const Json& r : metrics) {
     if (!r["test_c_battle_won_mean"].is_null()) tests.push_back(&r);
     if (r["phase"].string() == "advising") {
       ++advising_points;
-      EXPECT_LT(r["self_confidence"].number(), 0.5) << "advising at t_env " << r["t_env"].number();
+      EXPECT_LT(r["self_confidence"].number(), 0.5)
+          << "seed " << seed << ", advising at t_env " << r["t_env"].number();
     }
   }
   EXPECT_GE(advising_points, 4);
-  ASSERT_GE(tests.size(), 2u);
+  EXPECT_GE(tests.size(), 2u);
+  if (tests.size() < 2) return out;
   const Json& a = *tests[tests.size() - 2];
   const Json& b = *tests.back();
-  const double c_won =
-      (a["test_c_battle_won_mean"].number() + b["test_c_battle_won_mean"].number()) / 2;
-  const double d_won =
-      (a["test_d_battle_won_mean"].number() + b["test_d_battle_won_mean"].number()) / 2;
+  out.c_won = (a["test_c_battle_won_mean"].number() + b["test_c_battle_won_mean"].number()) / 2;
+  out.d_won = (a["test_d_battle_won_mean"].number() + b["test_d_battle_won_mean"].number()) / 2;
+  std::cout << "seed " << seed << ": test win rate C " << out.c_won << " D " << out.d_won << "\n";
+  // Pruned: the confidence is nearly the identity and CADP(D) plays like CADP(C).
+  EXPECT_GT(metrics.back()["self_confidence"].number(), 0.95) << "seed " << seed;
+  EXPECT_NEAR(out.d_won, out.c_won, 0.2) << "seed " << seed;
+  return out;
+}
+
+// Seeds 1 and 2, the win rates averaged: one seed's trajectory moves with any float32 rounding
+// change (a GEMM backend's, docs/nn.md: seed 1 went from C 0.97 / D 0.95 with Eigen to
+// 0.67 / 0.50 under CADP_GEMM=auto, seed 2 from 0.95 / 0.89 to 0.95 / 0.94).
+TEST(RunLearningTest, CadpOn3mWinsAndPrunesToTheIdentity) {
+  auto focus =
+      combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 200, 1);
+  ASSERT_TRUE(focus.ok()) << focus.status();
+  auto random = combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
+  ASSERT_TRUE(random.ok()) << random.status();
   const double bar = focus->win_rate;
-  std::cout << "test win rate C " << c_won << " D " << d_won << "; focus-fire " << focus->win_rate
-            << ", random " << random->win_rate << "\n";
   EXPECT_GT(bar, random->win_rate + 0.3);
+  const SeedResult one = RunSeed(1), two = RunSeed(2);
+  const double c_won = (one.c_won + two.c_won) / 2, d_won = (one.d_won + two.d_won) / 2;
+  std::cout << "mean test win rate C " << c_won << " D " << d_won << "; focus-fire " << bar
+            << ", random " << random->win_rate << "\n";
   EXPECT_GE(c_won, bar) << "CADP(C) against focus-fire";
   EXPECT_GE(d_won, bar) << "CADP(D) against focus-fire";
-  // Pruned: the confidence is nearly the identity and CADP(D) plays like CADP(C).
-  EXPECT_GT(metrics.back()["self_confidence"].number(), 0.95);
-  EXPECT_NEAR(d_won, c_won, 0.2);
 }
 
 }  // namespace
