@@ -17,6 +17,7 @@
 #include "core/envs/registry.h"
 #include "core/learners/episode_batch.h"
 #include "core/learners/q_learner.h"
+#include "core/util/parallel.h"
 #include "core/nn/serialize.h"
 #include "core/runtime/episode_runner.h"
 #include "core/runtime/epsilon_schedule.h"
@@ -215,6 +216,10 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Create(std::string run_id, RunConfig c
                                                  std::string run_dir, std::string preset,
                                                  int64_t max_memory_bytes) {
   RETURN_IF_ERROR(ValidateRunConfig(config));
+  // Resolved once and stored in config.json: the count, not the machine, fixes the results.
+  if (config.learner.threads == 0) {
+    config.learner.threads = std::min(LearnerThreadCap(), config.learner.batch_size);
+  }
   std::error_code ec;
   if (fs::exists(fs::path(run_dir) / "config.json")) {
     return absl::AlreadyExistsError(absl::StrCat("a run already lives in ", run_dir));
@@ -287,6 +292,8 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string r
   ASSIGN_OR_RETURN(Json config_json, Json::Parse(config_text));
   RunConfig config;
   RETURN_IF_ERROR(ApplyRunConfigJson(&config, config_json));
+  // Runs stored before learner.threads existed ran their learner on one thread.
+  if (config.learner.threads == 0) config.learner.threads = 1;
   Json status_json = Json::Object();
   if (auto text = ReadText(fs::path(run_dir) / "status.json"); text.ok()) {
     ASSIGN_OR_RETURN(status_json, Json::Parse(*text));

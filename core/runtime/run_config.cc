@@ -168,6 +168,7 @@ const std::vector<Field>& Fields() {
       DoubleField("learner.td_lambda", CADP_M(learner.td_lambda)),
       DoubleField("learner.optim_alpha", CADP_M(learner.optim_alpha)),
       DoubleField("learner.optim_eps", CADP_M(learner.optim_eps)),
+      IntField("learner.threads", CADP_M(learner.threads)),
       DoubleField("exploration.epsilon_start", CADP_M(exploration.epsilon_start)),
       DoubleField("exploration.epsilon_finish", CADP_M(exploration.epsilon_finish)),
       IntField("exploration.epsilon_anneal_t_env", CADP_M(exploration.epsilon_anneal_t_env)),
@@ -356,6 +357,9 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
     return bad("learner.target_update_interval_episodes", "must be positive");
   }
   if (c.learner.grad_norm_clip <= 0) return bad("learner.grad_norm_clip", "must be positive");
+  if (c.learner.threads < 0 || c.learner.threads > 256) {
+    return bad("learner.threads", "must be in [0, 256] (0: as many as the learner thread cap)");
+  }
   if (c.learner.td_lambda < 0 || c.learner.td_lambda > 1) {
     return bad("learner.td_lambda", "must be in [0, 1]");
   }
