@@ -5,14 +5,15 @@
 //     at the identity from the start fails;
 //   - pruned (after T): self_confidence above 0.95 at the end, and CADP(D) plays like CADP(C);
 //   - learned: over the last two evaluations (64 test episodes per mode), averaged over seeds 1
-//     and 2, both CADP(C) and CADP(D) win at least as often as the focus-fire script (about
-//     0.55; random and stop play win none).
+//     and 2, both CADP(C) and CADP(D) win at least as often as the focus-fire script (0.42
+//     since issue 11's enemy AI, 0.575 before; random and stop play win none).
 // The budget is PyMARL2's fast settings (TD(lambda) 0.6, lr 1e-3, target updates every 50
 // episodes) over 40k steps. Measured with seeds 1-4 (docs/testing.md), Eigen GEMM: the last two
 // evaluations win C 0.97 / 0.95 / 0.81 / 0.97 and D 0.95 / 0.89 / 0.89 / 0.98; with oneDNN
 // (CADP_GEMM=auto) seeds 1-4 gave C 0.67 / 0.95 / 0.78 / 0.73, D 0.50 / 0.94 / 0.73 / 0.69 (seeds
 // 3-4 under auto, seed 2 under onednn 0.97 / 0.97; docs/nn.md); self_confidence is 0.33-0.37
-// before T and 0.985-0.99 at the end. Long learning results are in docs/results.md
+// before T and 0.985-0.99 at the end. On the simulator after issue 11 (oneDNN, seeds 1 and 2
+// averaged): C 0.84, D 0.75 against focus fire's 0.42. Long learning results are in docs/results.md
 // (bench/learning_curves.py).
 #include <filesystem>
 #include <iostream>
