@@ -5,11 +5,13 @@
 //   * combat: shields absorb first, then armor per hit, then HP; attribute bonuses; multi-hit
 //     attacks; weapon range edge to edge; attack orders chase their target; cooldowns with SC2's
 //     random delay; shield regeneration after 10 s; zerg regeneration; medivac heals with energy;
-//     baneling explosions; colossus line splash; separation so units do not overlap; pathable
+//     baneling explosions; colossus line splash; both sides act on the same tick's state (shots
+//     land, then moves); separation in which friends push friends and enemies block; pathable
 //     cells per map (units walk around walls by a breadth-first flow field);
-//   * enemy AI: SMAC's attack-move (acquire the nearest target within scan range, chase and fight
-//     it, otherwise walk to the map's attack point) or, for generated scenarios, SMACv2's (every
-//     step each idle enemy attacks the ally closest to it);
+//   * enemy AI: SMAC's attack-move with SC2's unit logic (acquire edge to edge, attackers first;
+//     answer an attack on itself or on a friend in sight; chase while the target stays near or
+//     keeps fighting; otherwise walk to the map's attack point and idle there), or, for generated
+//     scenarios, SMACv2's (every step each idle enemy attacks the ally closest to it);
 //   * observations, state, available actions and reward in SMAC v1's layout and normalisation
 //     (SMACv2's for generated scenarios); feature names in spec().
 // Allies are the agents 0..n_agents-1 (SMAC's order: by unit type, then x, then y); enemies follow.

@@ -11,8 +11,8 @@ namespace {
 
 // Stock StarCraft II (LotV) values at Normal speed; SMAC's map copies (UnitData.xml) set HP,
 // shields, armor, radius, sight and speed. Scan ranges are the enemy AI's acquisition distance
-// (from the unit's centre to the target's edge): the weapon range, at least 5 (SC2's minimum scan
-// range); the spine crawler scans 10 (SMAClite's value).
+// (edge to edge, like weapon range): the weapon range, at least 5 (SC2's minimum scan range); the
+// spine crawler scans 10 (SMAClite's value).
 std::array<UnitStats, kNumUnitTypes> MakeTable() {
   std::array<UnitStats, kNumUnitTypes> t{};
   auto at = [&](UnitType type) -> UnitStats& { return t[static_cast<int>(type)]; };

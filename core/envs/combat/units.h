@@ -64,7 +64,7 @@ struct UnitStats {
   float max_cooldown_loops;  // SMAC's normalising constant for the state's cooldown feature
   bool hits_ground;
   bool hits_air;
-  float scan_range;  // enemy AI target acquisition: from its centre to the target's edge
+  float scan_range;  // enemy AI target acquisition range, edge to edge like every SC2 range
   // Special abilities.
   bool air = false;
   bool cliff_walker = false;  // colossus: crosses cliffs
