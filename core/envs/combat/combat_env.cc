@@ -638,7 +638,7 @@ void CombatEnv::ResolveOverlaps(int passes) {
         // SC2's pathing would never have let form.
         const bool friends = a.ally == b.ally;
         bool ya = friends ? !a.holding : a.moved, yb = friends ? !b.holding : b.moved;
-        if (ya == yb || 2 * pass >= passes && passes > 1) ya = yb = true;
+        if (ya == yb || (2 * pass >= passes && passes > 1)) ya = yb = true;
         const float wa = a.movable && ya ? 1.0f : 0.0f, wb = b.movable && yb ? 1.0f : 0.0f;
         if (wa + wb == 0) continue;
         const float ux = dx / d, uy = dy / d;
