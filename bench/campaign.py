@@ -19,6 +19,7 @@ A manifest is a JSON object:
      "set": {"learner.batch_size": 4},     optional: field overrides for every run
      "scenario_set": {"combat/3m": {...}}, optional: overrides for one scenario's runs
      "checkpoint_interval_t_env": 50000,   optional: default t_max / 20, at least 1000
+     "seeds_first": true,                  optional: run seed by seed (every preset's seed 1 first)
      "jobs": 2}                            optional: runs at a time (default: see --jobs)
 
 The campaign lives in DATA/<name>/ (DATA: --data_root, default ~/.cache/cadp-campaigns, outside
@@ -167,15 +168,18 @@ class Campaign:
 
 
 def expand_manifest(manifest):
-    """The runs of a manifest, in order: scenario, preset, seed."""
+    """The runs of a manifest, in order: scenario, preset, seed; with "seeds_first", scenario,
+    seed, preset, so that a campaign cut short already has every preset's first seeds."""
+    pairs = [(p, s) for p in manifest["presets"] for s in manifest["seeds"]]
+    if manifest.get("seeds_first"):
+        pairs = [(p, s) for s in manifest["seeds"] for p in manifest["presets"]]
     runs = []
     for scenario in manifest["scenarios"]:
-        for preset in manifest["presets"]:
-            for seed in manifest["seeds"]:
-                overrides = dict(manifest.get("set", {}))
-                overrides.update(manifest.get("scenario_set", {}).get(scenario, {}))
-                runs.append({"run_id": run_id_of(preset, scenario, int(seed)), "preset": preset,
-                             "scenario": scenario, "seed": int(seed), "overrides": overrides})
+        for preset, seed in pairs:
+            overrides = dict(manifest.get("set", {}))
+            overrides.update(manifest.get("scenario_set", {}).get(scenario, {}))
+            runs.append({"run_id": run_id_of(preset, scenario, int(seed)), "preset": preset,
+                         "scenario": scenario, "seed": int(seed), "overrides": overrides})
     return runs
 
 

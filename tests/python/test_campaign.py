@@ -202,3 +202,18 @@ def test_cadp_train_prints_and_stores_the_resolved_schedule(tmp_path):
     assert config["pruning"]["start_t_env"] == 150
     assert config["exploration"]["epsilon_anneal_t_env"] == 50
     assert "RUN_STATE_COMPLETED" in out
+
+
+def test_seeds_first_orders_the_runs_seed_by_seed():
+    """A campaign cut short after its first runs should already compare every preset: with
+    "seeds_first" the runs go scenario, seed, preset (else scenario, preset, seed)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("campaign_module", CAMPAIGN)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    manifest = {"presets": ["vdn", "qmix"], "scenarios": ["combat/3m"], "seeds": [1, 2]}
+    order = [(r["preset"], r["seed"]) for r in module.expand_manifest(manifest)]
+    assert order == [("vdn", 1), ("vdn", 2), ("qmix", 1), ("qmix", 2)]
+    order = [(r["preset"], r["seed"]) for r in module.expand_manifest(dict(manifest,
+                                                                           seeds_first=True))]
+    assert order == [("vdn", 1), ("qmix", 1), ("vdn", 2), ("qmix", 2)]
