@@ -1,5 +1,6 @@
-# The engine: no gRPC, no generated proto types. Dependency direction:
-# runtime -> agents, mixers, learners, envs -> nn -> util.
+# The engine: no gRPC, no generated proto types. The layers and their arrows (docs/architecture.md,
+# checked by tests/python/test_layering.py): runtime -> learners -> agents, mixers -> nn, envs ->
+# util, where envs holds what the others read about environments (spec.h, episode_batch.h).
 add_subdirectory(util)
 add_subdirectory(nn)
 add_subdirectory(envs)

@@ -42,7 +42,7 @@
 
 #include "absl/status/status.h"
 #include "core/agents/agent_config.h"
-#include "core/learners/episode_batch.h"
+#include "core/envs/episode_batch.h"
 #include "core/nn/layers.h"
 #include "core/nn/tape.h"
 #include "core/util/rng.h"

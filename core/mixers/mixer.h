@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "core/envs/environment.h"
+#include "core/envs/spec.h"
 #include "core/mixers/mixer_config.h"
 #include "core/nn/layers.h"
 #include "core/nn/tape.h"

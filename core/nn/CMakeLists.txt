@@ -70,12 +70,6 @@ if(CADP_BUILD_TESTS)
             LABELS nn gradcheck)
 endif()
 
-if(CADP_BUILD_BENCHMARKS)
-  add_executable(bench_nn_throughput ${PROJECT_SOURCE_DIR}/bench/bench_nn_throughput.cc)
-  target_link_libraries(bench_nn_throughput PRIVATE cadp_nn)
-  cadp_warnings(bench_nn_throughput)
-endif()
-
 # The PyTorch oracle: a CTest fixture runs tests/oracle/nn_oracle.py (Debian's python3-torch)
 # into the build directory before the oracle tests; if torch is missing the fixture and the tests
 # fail (they do not skip).

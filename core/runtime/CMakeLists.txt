@@ -27,9 +27,3 @@ if(CADP_BUILD_TESTS)
   cadp_test(NAME run_learning_test SOURCES run_learning_test.cc LIBS cadp_runtime
             LABELS runtime learning)
 endif()
-
-if(CADP_BUILD_BENCHMARKS)
-  add_executable(bench_training_throughput ${PROJECT_SOURCE_DIR}/bench/bench_training_throughput.cc)
-  target_link_libraries(bench_training_throughput PRIVATE cadp_runtime)
-  cadp_warnings(bench_training_throughput)
-endif()

@@ -23,7 +23,7 @@
 #include "core/agents/agent_config.h"
 #include "core/agents/policy.h"
 #include "core/envs/environment.h"
-#include "core/learners/episode_batch.h"
+#include "core/envs/episode_batch.h"
 #include "core/util/rng.h"
 
 namespace cadp {

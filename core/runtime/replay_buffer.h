@@ -22,7 +22,7 @@
 
 #include "absl/status/status.h"
 #include "core/envs/environment.h"
-#include "core/learners/episode_batch.h"
+#include "core/envs/episode_batch.h"
 #include "core/nn/serialize.h"
 #include "core/util/rng.h"
 

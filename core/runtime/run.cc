@@ -15,7 +15,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
 #include "core/envs/registry.h"
-#include "core/learners/episode_batch.h"
+#include "core/envs/episode_batch.h"
 #include "core/learners/q_learner.h"
 #include "core/util/parallel.h"
 #include "core/nn/serialize.h"

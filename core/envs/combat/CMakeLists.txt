@@ -18,9 +18,3 @@ if(CADP_BUILD_TESTS)
   cadp_test(NAME combat_alloc_test SOURCES combat_alloc_test.cc LIBS cadp_envs
             LABELS envs)
 endif()
-
-if(CADP_BUILD_BENCHMARKS)
-  add_executable(bench_env_throughput ${PROJECT_SOURCE_DIR}/bench/bench_env_throughput.cc)
-  target_link_libraries(bench_env_throughput PRIVATE cadp_envs)
-  cadp_warnings(bench_env_throughput)
-endif()

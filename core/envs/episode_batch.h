@@ -11,10 +11,13 @@
 // without continuing_episode), filled [B, T] (1 for real transitions, 0 for padding).
 // An agent is dead at slot t when only its no-op is available (SMAC's rule).
 //
+// It lives with the environments (what they produced, laid out for learning) so that agents and
+// learners can both read it without depending on each other.
+//
 // A value type; not thread-safe. The replay buffer (core/runtime) produces batches truncated to
 // their longest episode.
-#ifndef CADP_CORE_LEARNERS_EPISODE_BATCH_H_
-#define CADP_CORE_LEARNERS_EPISODE_BATCH_H_
+#ifndef CADP_CORE_ENVS_EPISODE_BATCH_H_
+#define CADP_CORE_ENVS_EPISODE_BATCH_H_
 
 #include <cstdint>
 #include <vector>
@@ -52,4 +55,4 @@ struct EpisodeBatch {
 
 }  // namespace cadp
 
-#endif  // CADP_CORE_LEARNERS_EPISODE_BATCH_H_
+#endif  // CADP_CORE_ENVS_EPISODE_BATCH_H_
