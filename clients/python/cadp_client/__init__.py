@@ -7,10 +7,11 @@
 ...         batch = envs.step([[0, 0]] * 4)
 ...         print(batch.reward)
 """
-from cadp_client.client import (Batch, CadpError, Client, DEFAULT_ADDRESS, EnvSpec, Environments,
-                                Scenario)
-
-from cadp_client.runs import ActResult, Run
+# Modules, each importing only those below it: client (Client, Environments) -> runs (Run) ->
+# types (the returned values, CadpError) -> tensors -> _proto; policy, plot and __main__ beside.
+from cadp_client.client import Client, Environments
+from cadp_client.runs import Run
+from cadp_client.types import ActResult, Batch, CadpError, DEFAULT_ADDRESS, EnvSpec, Scenario
 
 __all__ = ["ActResult", "Batch", "CadpError", "Client", "DEFAULT_ADDRESS", "EnvSpec",
            "Environments", "Run", "Scenario"]

@@ -1,97 +1,18 @@
-"""Client: a numpy-first wrapper over the cadp.v1 gRPC services."""
-import dataclasses
+"""Client: a numpy-first wrapper over the cadp.v1 gRPC services.
+
+The values it returns (Batch, EnvSpec, Scenario, ...) and CadpError are defined in
+cadp_client.types, Run in cadp_client.runs; `from cadp_client.client import Batch` (and the other
+names that were defined here before) still works.
+"""
 from typing import Dict, List, Optional, Sequence
 
 import grpc
 import numpy as np
+from google.protobuf import json_format
 
 from cadp_client import _proto as pb
-from cadp_client.tensors import to_numpy
-
-DEFAULT_ADDRESS = "127.0.0.1:50051"
-
-
-class CadpError(Exception):
-    """A failed call: `code` is the grpc.StatusCode, `details` the server's message.
-
-    >>> try:
-    ...     client.create_environments("matrix/nope")
-    ... except CadpError as e:
-    ...     assert e.code == grpc.StatusCode.NOT_FOUND
-    """
-
-    def __init__(self, code: grpc.StatusCode, details: str):
-        super().__init__("%s: %s" % (code.name, details))
-        self.code = code
-        self.details = details
-
-
-@dataclasses.dataclass(frozen=True)
-class EnvSpec:
-    """A scenario's sizes and names (the proto EnvironmentSpec)."""
-    n_agents: int
-    n_actions: int
-    obs_size: int
-    state_size: int
-    episode_limit: int
-    unit_dim: int
-    obs_feature_names: List[str]
-    state_feature_names: List[str]
-    action_names: List[str]
-
-    @classmethod
-    def from_proto(cls, p) -> "EnvSpec":
-        return cls(p.n_agents, p.n_actions, p.obs_size, p.state_size, p.episode_limit, p.unit_dim,
-                   list(p.obs_feature_names), list(p.state_feature_names), list(p.action_names))
-
-    def env_info(self) -> Dict[str, int]:
-        """SMAC's get_env_info() dictionary."""
-        return {"n_agents": self.n_agents, "n_actions": self.n_actions,
-                "obs_shape": self.obs_size, "state_shape": self.state_size,
-                "episode_limit": self.episode_limit, "unit_dim": self.unit_dim}
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-@dataclasses.dataclass(frozen=True)
-class Scenario:
-    name: str
-    description: str
-    spec: EnvSpec
-    options: List[Dict[str, str]]
-
-
-@dataclasses.dataclass
-class Batch:
-    """B environments after a reset or a step, under SMAC's names.
-
-    obs [B, N, obs_size] float32, state [B, state_size] float32, avail_actions [B, N, n_actions]
-    uint8, reward [B] float32, terminated [B] bool, truncated [B] bool, info: B dicts with
-    battle_won, dead_allies, dead_enemies, episode_limit, episode_step.
-    """
-    env_ids: List[str]
-    obs: np.ndarray
-    state: np.ndarray
-    avail_actions: np.ndarray
-    reward: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    info: List[dict]
-
-    @classmethod
-    def from_proto(cls, b) -> "Batch":
-        info = [{"battle_won": i.battle_won, "dead_allies": i.dead_allies,
-                 "dead_enemies": i.dead_enemies, "episode_limit": i.episode_limit,
-                 "episode_step": i.episode_step} for i in b.infos]
-        return cls(list(b.env_ids), to_numpy(b.observations), to_numpy(b.state),
-                   to_numpy(b.avail_actions), np.asarray(b.rewards, np.float32),
-                   np.asarray(b.terminated, bool), np.asarray(b.truncated, bool), info)
-
-    @property
-    def done(self) -> np.ndarray:
-        """Episode over (terminated or truncated), per environment."""
-        return self.terminated | self.truncated
+from cadp_client.runs import Run, run_to_dict
+from cadp_client.types import Batch, CadpError, DEFAULT_ADDRESS, EnvSpec, Scenario, frame_to_dict
 
 
 class Environments:
@@ -154,14 +75,6 @@ class Environments:
         self.close()
 
 
-def frame_to_dict(f) -> dict:
-    return {"episode_step": f.episode_step, "map_width": f.map_width, "map_height": f.map_height,
-            "units": [{"team": u.team, "unit_type": u.unit_type, "x": u.x, "y": u.y,
-                       "health": u.health, "health_max": u.health_max, "shield": u.shield,
-                       "shield_max": u.shield_max, "alive": u.alive, "target": u.target}
-                      for u in f.units]}
-
-
 class Client:
     """A connection to a cadp-server. Every call has a deadline (`timeout` seconds).
 
@@ -185,7 +98,7 @@ class Client:
         try:
             return method(request, timeout=self.timeout if timeout is None else timeout)
         except grpc.RpcError as e:
-            raise CadpError(e.code(), e.details() or "") from None
+            raise CadpError.from_rpc_error(e) from None
 
     def health(self, service: str = "") -> str:
         """"SERVING", "NOT_SERVING", ... for the server (or one service)."""
@@ -227,7 +140,6 @@ class Client:
 
     def presets(self) -> List[dict]:
         """The presets: name, description and config (a dict with the RunConfig field names)."""
-        from google.protobuf import json_format
         r = self._call(self._training.ListPresets, pb.training_pb2.ListPresetsRequest())
         return [{"name": p.name, "description": p.description,
                  "config": json_format.MessageToDict(p.config, preserving_proto_field_name=True)}
@@ -235,15 +147,13 @@ class Client:
 
     def create_run(self, preset: str = "qmix_cadp", scenario: Optional[str] = None,
                    overrides: Optional[Dict[str, object]] = None, config: Optional[dict] = None,
-                   start: bool = False) -> "Run":
+                   start: bool = False) -> Run:
         """Creates a run from a preset, a partial config (a dict with RunConfig's field names,
         e.g. {"agent": {"hidden_dim": 32}}) and field-path overrides ({"pruning.alpha": 0.5}).
 
         >>> run = client.create_run(preset="qmix_cadp", scenario="combat/3m",
         ...                         overrides={"t_max": 20000}, start=True)
         """
-        from google.protobuf import json_format
-        from cadp_client.runs import Run
         message = pb.training_pb2.RunConfig()
         if config:
             json_format.ParseDict(config, message)
@@ -255,15 +165,13 @@ class Client:
             preset=preset, config=message, overrides=opts, start=start), timeout=max(self.timeout, 60))
         return Run(self, r.run.run_id)
 
-    def run(self, run_id: str) -> "Run":
+    def run(self, run_id: str) -> Run:
         """The run `run_id` (CadpError NOT_FOUND if unknown)."""
-        from cadp_client.runs import Run
         self._call(self._training.GetRun, pb.training_pb2.GetRunRequest(run_id=run_id))
         return Run(self, run_id)
 
     def runs(self) -> List[dict]:
         """Every run on the server (oldest first) as dicts (see cadp_client.runs.run_to_dict)."""
-        from cadp_client.runs import run_to_dict
         r = self._call(self._training.ListRuns, pb.training_pb2.ListRunsRequest())
         return [run_to_dict(x) for x in r.runs]
 

@@ -25,7 +25,7 @@ def render_episode(frames: Sequence[dict], path: str, fps: int = 4, title: Optio
     type), health bars (shields on top, in cyan) and attack/heal lines to the current target.
 
     `frames` are dicts as returned by Environments.frames() (or frame messages converted with
-    cadp_client.client.frame_to_dict). Returns `path`.
+    cadp_client.types.frame_to_dict). Returns `path`.
     """
     if not frames:
         raise ValueError("no frames to render (create the environments with record_frames=True)")

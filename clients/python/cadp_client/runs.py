@@ -1,12 +1,19 @@
-"""Training runs and acting over gRPC: Run objects returned by Client.create_run / Client.run."""
+"""Training runs and acting over gRPC: Run objects returned by Client.create_run / Client.run.
+
+A Run calls through the Client that made it (its channel, deadlines and error mapping) without
+importing client.py: client.py imports this module, not the other way round.
+"""
 import json
 import time
-from typing import Dict, Iterator, List, Optional, Sequence, Union
+from typing import Dict, Iterator, List, Optional
 
+import grpc
 import numpy as np
+from google.protobuf import json_format
 
 from cadp_client import _proto as pb
 from cadp_client.tensors import from_numpy, to_numpy
+from cadp_client.types import ActResult, CadpError, EnvSpec, frame_to_dict
 
 _MODES = {
     "c": pb.policy_pb2.EXECUTION_MODE_CENTRALIZED,
@@ -75,18 +82,6 @@ def event_to_dict(e) -> dict:
     return out
 
 
-class ActResult:
-    """What Act returned: actions [B, N], q_values [B, N, A] or None, attention [B, H, N, N] or
-    None, batch (a cadp_client.Batch when the environments were stepped) or None."""
-
-    def __init__(self, response, n_agents: int):
-        from cadp_client.client import Batch
-        self.actions = np.asarray(response.actions, np.int32).reshape(-1, n_agents)
-        self.q_values = to_numpy(response.q_values) if response.HasField("q_values") else None
-        self.attention = to_numpy(response.attention) if response.HasField("attention") else None
-        self.batch = Batch.from_proto(response.batch) if response.HasField("batch") else None
-
-
 class Run:
     """A training run on the server.
 
@@ -120,12 +115,10 @@ class Run:
         return self.info()["state"]
 
     def config(self) -> dict:
-        from google.protobuf import json_format
         r = self._call(self._training.GetRun, pb.training_pb2.GetRunRequest(run_id=self.run_id))
         return json_format.MessageToDict(r.run.config, preserving_proto_field_name=True)
 
-    def spec(self):
-        from cadp_client.client import EnvSpec
+    def spec(self) -> EnvSpec:
         r = self._call(self._training.GetRun, pb.training_pb2.GetRunRequest(run_id=self.run_id))
         return EnvSpec.from_proto(r.run.spec)
 
@@ -165,14 +158,10 @@ class Run:
         try:
             for event in stream:
                 yield event_to_dict(event)
-        except Exception as e:  # grpc.RpcError
-            import grpc
-            from cadp_client.client import CadpError
-            if isinstance(e, grpc.RpcError):
-                if e.code() == grpc.StatusCode.CANCELLED:
-                    return
-                raise CadpError(e.code(), e.details() or "") from None
-            raise
+        except grpc.RpcError as e:
+            if e.code() == grpc.StatusCode.CANCELLED:
+                return
+            raise CadpError.from_rpc_error(e) from None
         finally:
             stream.cancel()
 
@@ -193,7 +182,6 @@ class Run:
         """Greedy test episodes: {"c": {...}, "d": {...}} (one key per evaluated mode), each with
         episodes, battle_won_mean, return_mean, episode_length_mean and, with record, a list of
         recorded episodes (frames as dicts, attention [T, H, N, N], actions)."""
-        from cadp_client.client import frame_to_dict
         modes = [] if mode == "both" else [mode_value(mode)]
         r = self._call(self._training.Evaluate, pb.training_pb2.EvaluateRequest(
             run_id=self.run_id, modes=modes, episodes=episodes, record=record), timeout=timeout)
