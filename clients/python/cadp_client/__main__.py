@@ -25,7 +25,9 @@ import sys
 
 import numpy as np
 
-from cadp_client.client import CadpError, Client, DEFAULT_ADDRESS
+from cadp_client import plot  # plot.py imports matplotlib only when it draws
+from cadp_client.client import Client
+from cadp_client.types import CadpError, DEFAULT_ADDRESS
 
 
 def _scenarios(client: Client, args) -> int:
@@ -78,7 +80,6 @@ def _env_random(client: Client, args) -> int:
 
 
 def _render(client: Client, args) -> int:
-    from cadp_client import plot
     rng = np.random.default_rng(args.seed)
     with client.create_environments(args.name, seed=args.seed, record_frames=True) as envs:
         batch, total = envs.reset(), 0.0
@@ -189,7 +190,6 @@ def _act(client: Client, args) -> int:
         if args.out:
             # What the trained policy does, frame by frame (docs/environments.md, "Exploits
             # closed": watch it before believing a win rate).
-            from cadp_client import plot
             frames = envs.frames()
             plot.render_episode(frames, args.out, fps=4,
                                 title="%s %s (%s)" % (args.scenario, args.run_id, args.mode))
@@ -206,7 +206,6 @@ def _attention(client: Client, args) -> int:
     for h, m in enumerate(att):
         print("head %d\n%s" % (h, m))
     if args.out:
-        from cadp_client import plot
         plot.attention_heatmap(att, args.out, title="%s %s confidence (%s)" % (
             args.run_id, args.scenario, "CADP(C)" if args.mode == "c" else "CADP(D)"))
         print("wrote %s" % args.out)
@@ -214,7 +213,6 @@ def _attention(client: Client, args) -> int:
 
 
 def _plot(client: Client, args) -> int:
-    from cadp_client import plot
     plot.learning_curves({rid: client.run(rid).metrics() for rid in args.run_ids}, args.out)
     print("wrote %s" % args.out)
     return 0
