@@ -17,13 +17,6 @@ target_link_libraries(cadpctl PRIVATE cadp_client cadp_decentralized_policy cadp
                       absl::flags_parse absl::flags_usage absl::str_format)
 cadp_warnings(cadpctl)
 
-if(CADP_BUILD_BENCHMARKS)
-  add_executable(bench_rpc_latency ${PROJECT_SOURCE_DIR}/bench/bench_rpc_latency.cc)
-  target_link_libraries(bench_rpc_latency PRIVATE cadp_client absl::flags absl::flags_parse
-                        absl::str_format)
-  cadp_warnings(bench_rpc_latency)
-endif()
-
 if(CADP_BUILD_TESTS)
   cadp_test(NAME cpp_client_test
             SOURCES npz_test.cc
