@@ -87,7 +87,7 @@ int Main(int argc, char** argv) {
   }
   const EnvironmentSpec spec = (*env)->spec();
   AgentConfig agent;  // the qmix_cadp preset's agent: CADP, head path, hidden 64, 4 heads x 32
-  MixerConfig mixer;  // QMIX
+  MixerConfig mixer;  // QMIX (the default)
   LearnerConfig learner;
   PruningConfig pruning;
   auto l = QLearner::Create(agent, mixer, learner, pruning, spec, 1);

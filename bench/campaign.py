@@ -71,8 +71,16 @@ PAPER_WINDOW_T_ENV = 100000
 # metrics.jsonl keys that measure wall-clock speed, not training: they differ between an
 # interrupted and an uninterrupted run and are left out of every bit-exactness comparison.
 WALL_CLOCK_KEYS = ("env_steps_per_s", "learner_steps_per_s")
-BACKBONES = {"MIXER_KIND_QMIX": "QMIX", "MIXER_KIND_VDN": "VDN", "MIXER_KIND_QPLEX": "QPLEX",
-             "MIXER_KIND_NONE": "IQL"}
+BACKBONES = {"qmix": "QMIX", "vdn": "VDN", "qplex": "QPLEX", "none": "IQL"}
+
+
+def mixer_name(config):
+    """The run's mixer: mixer.name, or mixer.kind (MIXER_KIND_QMIX) in config.json files written
+    before the mixer registry."""
+    mixer = config["mixer"]
+    if "name" in mixer:
+        return mixer["name"]
+    return mixer["kind"].lower().replace("mixer_kind_", "")
 
 
 def now():
@@ -625,7 +633,7 @@ def load_results(results_dir, names):
                 "run_id": rid, "config": config, "info": info, "records": records,
                 "t_max": t_max, "window": window,
                 "cadp": config["agent"]["kind"] == "AGENT_KIND_CADP",
-                "backbone": BACKBONES.get(config["mixer"]["kind"], config["mixer"]["kind"]),
+                "backbone": BACKBONES.get(mixer_name(config), mixer_name(config)),
                 "scenario": config["scenario"]})
     return out
 

@@ -197,13 +197,12 @@ TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
   cases[0].normalization = PruningNormalization::kMeanEntries;
   cases[1].key = "qmix2";
   cases[1].path = AdvicePath::kRecurrent;
-  cases[1].mixer.hypernet_layers = 2;
+  cases[1].mixer.Set("qmix", "hypernet_layers", 2);
   cases[1].normalization = PruningNormalization::kSumAgents;
   cases[2].key = "qplex";
   cases[2].path = AdvicePath::kHead;
-  cases[2].mixer.kind = MixerKind::kQplex;
-  cases[2].mixer.qplex_attention_heads = 2;
-  cases[2].mixer.qplex_num_kernel = 2;
+  cases[2].mixer.name = "qplex";
+  cases[2].mixer.Set("qplex", "attention_heads", 2).Set("qplex", "num_kernel", 2);
   cases[2].normalization = PruningNormalization::kMeanEntries;
   cases[3] = cases[0];
   cases[3].key = "qmix_lambda";
@@ -214,17 +213,19 @@ TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
   // The QPLEX paper's general DMAQer (matrix-game configuration, at small sizes).
   cases[5].key = "qplex_general";
   cases[5].path = AdvicePath::kRecurrent;
-  cases[5].mixer.kind = MixerKind::kQplex;
-  cases[5].mixer.qplex_weights = QplexWeights::kGeneral;
-  cases[5].mixer.qplex_weighted_head = true;
-  cases[5].mixer.qplex_adv_hypernet_layers = 3;
-  cases[5].mixer.qplex_adv_hypernet_embed = 4;
-  cases[5].mixer.qplex_num_kernel = 3;
+  cases[5].mixer.name = "qplex";
+  cases[5]
+      .mixer.Set("qplex", "weights", "general")
+      .Set("qplex", "weighted_head", true)
+      .Set("qplex", "adv_hypernet_layers", 3)
+      .Set("qplex", "adv_hypernet_embed", 4)
+      .Set("qplex", "num_kernel", 3);
   cases[5].normalization = PruningNormalization::kMeanEntries;
   for (auto& c : cases) {
-    c.mixer.embed_dim = 6;
-    c.mixer.hypernet_embed = 5;
-    c.mixer.qplex_attention_embed = 5;
+    c.mixer.Set("qmix", "embed_dim", 6)
+        .Set("qmix", "hypernet_embed", 5)
+        .Set("qplex", "embed_dim", 6)
+        .Set("qplex", "attention_embed", 5);
   }
   const EpisodeBatch batch = Batch();
   for (const LearnerCase& c : cases) {

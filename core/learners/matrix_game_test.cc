@@ -117,13 +117,13 @@ std::string Table(const Result& r) {
 
 TEST(MatrixGameTest, QplexRecoversThePayoffAndTheOptimum) {
   MixerConfig mixer;
-  mixer.kind = MixerKind::kQplex;
-  mixer.qplex_weights = QplexWeights::kGeneral;
-  mixer.qplex_weighted_head = true;
-  mixer.qplex_adv_hypernet_layers = 3;
-  mixer.qplex_adv_hypernet_embed = 64;
-  mixer.qplex_num_kernel = 10;
-  mixer.qplex_attention_embed = 64;
+  mixer.name = "qplex";
+  mixer.Set("qplex", "weights", "general")
+      .Set("qplex", "weighted_head", true)
+      .Set("qplex", "adv_hypernet_layers", 3)
+      .Set("qplex", "adv_hypernet_embed", 64)
+      .Set("qplex", "num_kernel", 10)
+      .Set("qplex", "attention_embed", 64);
   const Result r = Train(mixer);
   std::cout << "QPLEX Q_tot:\n" << Table(r) << "\n";
   for (int a = 0; a < 3; ++a) {
@@ -138,7 +138,7 @@ TEST(MatrixGameTest, QplexRecoversThePayoffAndTheOptimum) {
 
 TEST(MatrixGameTest, VdnMissesTheOptimum) {
   MixerConfig mixer;
-  mixer.kind = MixerKind::kVdn;
+  mixer.name = "vdn";
   const Result r = Train(mixer);
   std::cout << "VDN Q_tot:\n" << Table(r) << "\n";
   EXPECT_FALSE(r.greedy[0] == 0 && r.greedy[1] == 0) << Table(r);
@@ -149,7 +149,7 @@ TEST(MatrixGameTest, VdnMissesTheOptimum) {
 
 TEST(MatrixGameTest, QmixMissesTheOptimum) {
   MixerConfig mixer;
-  mixer.kind = MixerKind::kQmix;
+  mixer.name = "qmix";
   const Result r = Train(mixer);
   std::cout << "QMIX Q_tot:\n" << Table(r) << "\n";
   // Monotonic mixing from uniform data lands in the second basin (baselines-vd-pg.md 5.2): row A

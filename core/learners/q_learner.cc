@@ -391,14 +391,21 @@ LearnerStats BasicQLearner<T>::ComputeSharded(const EpisodeBatch& batch, double 
     const double w = weights[s].transitions;
     stats.td_loss += w * part[s].td_loss;
     stats.pruning_loss += w * part[s].pruning_loss;
-    stats.mixer_regularizer += weights[s].episodes * part[s].mixer_regularizer;
+    if (s == 0) {
+      for (const auto& [name, value] : part[s].mixer_losses) stats.mixer_losses.push_back({name, 0});
+    }
+    for (size_t k = 0; k < stats.mixer_losses.size(); ++k) {
+      stats.mixer_losses[k].second += weights[s].episodes * part[s].mixer_losses[k].second;
+    }
     stats.td_error_abs += w * part[s].td_error_abs;
     stats.q_taken_mean += w * part[s].q_taken_mean;
     stats.target_mean += w * part[s].target_mean;
     stats.self_confidence += w * part[s].self_confidence;
   }
   if (valid == 0) stats.self_confidence = 1.0;
-  stats.loss = stats.td_loss + stats.mixer_regularizer +
+  double mixer_loss = 0;
+  for (const auto& [name, value] : stats.mixer_losses) mixer_loss += value;
+  stats.loss = stats.td_loss + mixer_loss +
                (agent_config_.kind == AgentKind::kCadp ? pruning_weight * stats.pruning_loss : 0.0);
   stats.grad_norm = nn::GlobalGradNorm(params_);
   stats.train_steps = train_steps_;
@@ -425,7 +432,7 @@ LearnerStats BasicQLearner<T>::ComputeShard(const EpisodeBatch& batch, double pr
   ComputeTargets(batch);
 
   const MixerOutput<T> mixed = MixTaken(out.q, TB);
-  const nn::Var<T> q_tot = mixed.q_tot, regularizer = mixed.regularizer;
+  const nn::Var<T> q_tot = mixed.q_tot;
   const nn::Matrix<T>* td_mask = &mask_;
   if (!mixer_) {
     mask_agents_ = mask_.replicate(1, N);
@@ -438,8 +445,10 @@ LearnerStats BasicQLearner<T>::ComputeShard(const EpisodeBatch& batch, double pr
     return weights == nullptr ? term : nn::Scale(term, static_cast<T>(w));
   };
   nn::Var<T> loss = weighted(td_loss, weights ? weights->transitions : 1.0);
-  if (regularizer.valid()) {
-    loss = nn::Add(loss, weighted(regularizer, weights ? weights->episodes : 1.0));
+  // The mixer's terms are means over episodes (QPLEX's over its rows), so a shard's share is its
+  // episodes'.
+  for (const MixerLoss<T>& term : mixed.losses) {
+    loss = nn::Add(loss, weighted(term.value, weights ? weights->episodes : 1.0));
   }
 
   LearnerStats stats;
@@ -475,7 +484,9 @@ LearnerStats BasicQLearner<T>::ComputeShard(const EpisodeBatch& batch, double pr
   stats.grad_norm = nn::GlobalGradNorm(params_);
   stats.loss = static_cast<double>(loss.value()(0, 0));  // weighted in a shard; recomputed there
   stats.td_loss = static_cast<double>(td_loss.value()(0, 0));
-  if (regularizer.valid()) stats.mixer_regularizer = static_cast<double>(regularizer.value()(0, 0));
+  for (const MixerLoss<T>& term : mixed.losses) {
+    stats.mixer_losses.push_back({term.name, static_cast<double>(term.value.value()(0, 0))});
+  }
   const nn::Matrix<T>& qt = q_tot.value();
   double valid = 0, q_sum = 0, y_sum = 0, abs_sum = 0;
   for (Index r = 0; r < TB; ++r) {
@@ -501,7 +512,7 @@ MixerOutput<T> BasicQLearner<T>::MixTaken(nn::Var<T> q_all, Index transitions) {
   const int N = spec_.n_agents, A = spec_.n_actions;
   nn::Var<T> taken = nn::Reshape(
       nn::GatherCols(nn::SliceRows(q_all, 0, transitions * N), actions_idx_), transitions, N);
-  if (!mixer_) return {taken, nn::Var<T>()};
+  if (!mixer_) return {taken, {}};
   MixerInput<T> in;
   in.agent_qs = taken;
   in.states = tape_.InputRef(&states_cur_);

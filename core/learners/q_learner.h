@@ -44,6 +44,8 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -51,8 +53,8 @@
 #include "core/agents/agent_config.h"
 #include "core/agents/agent_network.h"
 #include "core/agents/policy.h"
-#include "core/envs/spec.h"
 #include "core/envs/episode_batch.h"
+#include "core/envs/spec.h"
 #include "core/learners/learner_config.h"
 #include "core/mixers/mixer.h"
 #include "core/mixers/mixer_config.h"
@@ -64,10 +66,11 @@ namespace cadp {
 
 // What one learner step reports (the metrics schema's names, design section 2).
 struct LearnerStats {
-  double loss = 0;               // td_loss + pruning_weight * pruning_loss (+ QPLEX regularizer)
-  double td_loss = 0;            // L_TD
-  double pruning_loss = 0;       // L_prune (also when pruning_weight is 0; 0 for RNN agents)
-  double mixer_regularizer = 0;  // QPLEX's attention-logit regularizer (else 0)
+  double loss = 0;          // td_loss + pruning_weight * pruning_loss + the mixer's loss terms
+  double td_loss = 0;       // L_TD
+  double pruning_loss = 0;  // L_prune (also when pruning_weight is 0; 0 for RNN agents)
+  // The mixer's own loss terms by name, in its order (QPLEX: attend_reg; else none).
+  std::vector<std::pair<std::string, double>> mixer_losses;
   double grad_norm = 0;          // global gradient norm before clipping
   double td_error_abs = 0;       // sum mask |Q_tot - y| / sum mask
   double q_taken_mean = 0;       // sum mask Q_tot / sum mask (not divided by N; PyMARL divides)

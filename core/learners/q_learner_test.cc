@@ -87,15 +87,16 @@ struct Configs {
 
 std::vector<Configs> AllConfigs() {
   std::vector<Configs> out;
-  for (MixerKind mk : {MixerKind::kNone, MixerKind::kVdn, MixerKind::kQmix, MixerKind::kQplex}) {
+  for (const char* mixer : {"none", "vdn", "qmix", "qplex"}) {
     Configs s;
     s.agent.hidden_dim = 8;
     s.agent.attention_heads = 2;
     s.agent.attention_embed_dim = 4;
-    s.mixer.kind = mk;
-    s.mixer.embed_dim = 6;
-    s.mixer.qplex_attention_embed = 5;
-    s.mixer.qplex_adv_hypernet_embed = 5;
+    s.mixer.name = mixer;
+    s.mixer.Set("qmix", "embed_dim", 6)
+        .Set("qplex", "embed_dim", 6)
+        .Set("qplex", "attention_embed", 5)
+        .Set("qplex", "adv_hypernet_embed", 5);
     out.push_back(s);
   }
   out[1].agent.kind = AgentKind::kRnn;
@@ -113,7 +114,7 @@ TEST(QLearnerTest, CreateRejectsBadConfigs) {
       QLearner::Create(s.agent, s.mixer, s.learner, s.pruning, SmallSpec(), 1).status().code(),
       absl::StatusCode::kInvalidArgument);
   Configs q;
-  q.mixer.kind = MixerKind::kQplex;
+  q.mixer.name = "qplex";
   EnvironmentSpec spec = SmallSpec();
   spec.unit_dim = 0;
   EXPECT_FALSE(QLearner::Create(q.agent, q.mixer, q.learner, q.pruning, spec, 1).ok());
@@ -137,7 +138,7 @@ TEST(QLearnerTest, LossGradientsMatchFiniteDifferences) {
     for (size_t k = 0; k < learner.parameters().size(); ++k) {
       // QPLEX: the detached advantage term moves under finite differences of everything but
       // lambda's parameters (the PyTorch oracle checks the rest).
-      if (s.mixer.kind == MixerKind::kQplex &&
+      if (s.mixer.name == "qplex" &&
           learner.parameters()[k].name.find("si_weight") == std::string::npos) {
         continue;
       }
@@ -160,7 +161,7 @@ TEST(QLearnerTest, LossGradientsMatchFiniteDifferences) {
         }
       }
     }
-    EXPECT_LT(worst, 1e-6) << where << " mixer " << static_cast<int>(s.mixer.kind);
+    EXPECT_LT(worst, 1e-6) << where << " mixer " << s.mixer.name;
   }
 }
 
@@ -180,12 +181,16 @@ TEST(QLearnerTest, ShardedGradientsEqualTheOneShardGradients) {
       auto sharded = BasicQLearner<double>::Create(s.agent, s.mixer, lc, s.pruning, spec, 4);
       ASSERT_TRUE(sharded.ok()) << sharded.status();
       const LearnerStats got = (*sharded)->ComputeGradients(batch, 0.7);
-      const std::string what = "mixer " + std::to_string(static_cast<int>(s.mixer.kind)) +
+      const std::string what = "mixer " + s.mixer.name +
                                " threads " + std::to_string(threads);
       EXPECT_NEAR(got.loss, want.loss, 1e-12) << what;
       EXPECT_NEAR(got.td_loss, want.td_loss, 1e-12) << what;
       EXPECT_NEAR(got.pruning_loss, want.pruning_loss, 1e-12) << what;
-      EXPECT_NEAR(got.mixer_regularizer, want.mixer_regularizer, 1e-12) << what;
+      ASSERT_EQ(got.mixer_losses.size(), want.mixer_losses.size()) << what;
+      for (size_t k = 0; k < got.mixer_losses.size(); ++k) {
+        EXPECT_EQ(got.mixer_losses[k].first, want.mixer_losses[k].first) << what;
+        EXPECT_NEAR(got.mixer_losses[k].second, want.mixer_losses[k].second, 1e-12) << what;
+      }
       EXPECT_NEAR(got.grad_norm, want.grad_norm, 1e-10) << what;
       EXPECT_NEAR(got.q_taken_mean, want.q_taken_mean, 1e-12) << what;
       EXPECT_NEAR(got.td_error_abs, want.td_error_abs, 1e-12) << what;

@@ -1,9 +1,8 @@
 #include "core/mixers/mixer.h"
 
 #include "absl/strings/str_cat.h"
-#include "core/mixers/qmix.h"
-#include "core/mixers/qplex.h"
-#include "core/mixers/vdn.h"
+#include <type_traits>
+
 #include "core/nn/ops.h"
 #include "core/util/status_macros.h"
 
@@ -37,62 +36,19 @@ void Sequential<T>::AppendParameters(absl::string_view prefix, nn::ParameterList
   }
 }
 
-absl::Status ValidateMixerConfig(const MixerConfig& c, const EnvironmentSpec& spec) {
-  switch (c.kind) {
-    case MixerKind::kNone:
-    case MixerKind::kVdn:
-      return absl::OkStatus();
-    case MixerKind::kQmix:
-      if (c.embed_dim <= 0) return absl::InvalidArgumentError("mixer.embed_dim must be positive");
-      if (c.hypernet_layers != 1 && c.hypernet_layers != 2) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("mixer.hypernet_layers must be 1 or 2, got ", c.hypernet_layers));
-      }
-      if (c.hypernet_layers == 2 && c.hypernet_embed <= 0) {
-        return absl::InvalidArgumentError("mixer.hypernet_embed must be positive");
-      }
-      if (spec.state_size <= 0) return absl::InvalidArgumentError("QMIX needs a state");
-      return absl::OkStatus();
-    case MixerKind::kQplex:
-      if (c.embed_dim <= 0 || c.qplex_attention_heads <= 0 || c.qplex_attention_embed <= 0 ||
-          c.qplex_adv_hypernet_embed <= 0 || c.qplex_num_kernel <= 0) {
-        return absl::InvalidArgumentError(
-            "mixer: embed_dim, qplex_attention_heads, qplex_attention_embed, "
-            "qplex_adv_hypernet_embed and qplex_num_kernel must be positive");
-      }
-      if (c.qplex_adv_hypernet_layers < 1 || c.qplex_adv_hypernet_layers > 3) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("mixer.qplex_adv_hypernet_layers must be 1, 2 or 3, got ",
-                         c.qplex_adv_hypernet_layers));
-      }
-      if (spec.state_size <= 0) return absl::InvalidArgumentError("QPLEX needs a state");
-      if (c.qplex_weights == QplexWeights::kQatten &&
-          (spec.unit_dim <= 0 || spec.unit_dim * spec.n_agents > spec.state_size)) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "QPLEX (Qatten weights) needs the environment's unit_dim (got ", spec.unit_dim,
-            " with ", spec.n_agents, " agents and state size ", spec.state_size, ")"));
-      }
-      return absl::OkStatus();
-  }
-  return absl::InvalidArgumentError("mixer.kind: unknown mixer");
-}
-
 template <typename T>
 absl::StatusOr<std::unique_ptr<Mixer<T>>> MakeMixer(const MixerConfig& config,
                                                     const EnvironmentSpec& spec, Rng* rng) {
   RETURN_IF_ERROR(ValidateMixerConfig(config, spec));
-  switch (config.kind) {
-    case MixerKind::kNone:
-      return std::unique_ptr<Mixer<T>>();
-    case MixerKind::kVdn:
-      return std::unique_ptr<Mixer<T>>(new VdnMixer<T>());
-    case MixerKind::kQmix:
-      return std::unique_ptr<Mixer<T>>(
-          new QmixMixer<T>(config, spec.n_agents, spec.state_size, rng));
-    case MixerKind::kQplex:
-      return std::unique_ptr<Mixer<T>>(new QplexMixer<T>(config, spec, rng));
+  ASSIGN_OR_RETURN(const MixerParams params, ResolveMixerParams(config));
+  const MixerType& type = *FindMixerType(config.name);
+  if constexpr (std::is_same_v<T, float>) {
+    if (!type.make_float) return std::unique_ptr<Mixer<T>>();
+    return type.make_float(params, spec, rng);
+  } else {
+    if (!type.make_double) return std::unique_ptr<Mixer<T>>();
+    return type.make_double(params, spec, rng);
   }
-  return absl::InvalidArgumentError("mixer.kind: unknown mixer");
 }
 
 template class Sequential<float>;

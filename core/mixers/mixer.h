@@ -1,10 +1,12 @@
 // Mixer: maps the per-agent Q-values of the chosen actions and the state to Q_tot (design
-// section 2): VDN, QMIX, QPLEX (vdn.h, qmix.h, qplex.h). MakeMixer builds one from a MixerConfig.
+// section 2). The mixers (vdn.cc, qmix.cc, qplex.cc, ...) register themselves in
+// core/mixers/registry.h; MakeMixer builds the one a MixerConfig names.
 //
 // Rows are transitions (any order, one per (episode, time step)): agent_qs [R, N] and states
 // [R, S] -> q_tot [R, 1]. QPLEX also reads the joint action (one-hot, [R, N*A]) and the greedy
-// per-agent values max_a Q_i [R, N] (constants, as the authors' learner detaches them), and
-// returns its attention-logit regularizer, which the learner adds to the loss.
+// per-agent values max_a Q_i [R, N] (constants, as the authors' learner detaches them). A mixer may
+// return extra loss terms by name (QPLEX: its attention-logit regularizer), which the learner adds
+// to the loss.
 //
 // Parameter names are PyTorch state_dict names of the equivalent PyMARL/QPLEX modules
 // (hyper_w_1.weight, V.0.weight, attention_weight.selector_extractors.0.0.weight, ...).
@@ -19,11 +21,13 @@
 #define CADP_CORE_MIXERS_MIXER_H_
 
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "core/envs/spec.h"
 #include "core/mixers/mixer_config.h"
+#include "core/mixers/registry.h"
 #include "core/nn/layers.h"
 #include "core/nn/tape.h"
 #include "core/util/rng.h"
@@ -38,10 +42,17 @@ struct MixerInput {
   const nn::Matrix<T>* max_agent_qs = nullptr;    // [R, N] (needs_actions() mixers)
 };
 
+// One extra term of the loss, [1, 1], by name (e.g. "attend_reg").
+template <typename T>
+struct MixerLoss {
+  std::string name;
+  nn::Var<T> value;
+};
+
 template <typename T>
 struct MixerOutput {
-  nn::Var<T> q_tot;        // [R, 1]
-  nn::Var<T> regularizer;  // [1, 1] added to the loss, or invalid when the mixer has none
+  nn::Var<T> q_tot;                    // [R, 1]
+  std::vector<MixerLoss<T>> losses;  // added to the loss, in this order
 };
 
 template <typename T>
@@ -69,10 +80,7 @@ class Sequential : public nn::Module<T> {
   bool flat_ = false;
 };
 
-// MixerConfig checks (INVALID_ARGUMENT naming the field).
-absl::Status ValidateMixerConfig(const MixerConfig& config, const EnvironmentSpec& spec);
-
-// nullptr for MixerKind::kNone (IQL).
+// The mixer config.name names, after ValidateMixerConfig; nullptr for "none" (IQL).
 template <typename T>
 absl::StatusOr<std::unique_ptr<Mixer<T>>> MakeMixer(const MixerConfig& config,
                                                     const EnvironmentSpec& spec, Rng* rng);

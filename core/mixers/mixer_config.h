@@ -1,43 +1,57 @@
-// MixerConfig: the value-factorisation mixer (RunConfig.mixer).
+// MixerConfig: the value-factorisation mixer of a run (RunConfig.mixer): a registered mixer's name
+// and the values set for mixers' own fields (core/mixers/registry.h declares each mixer's fields
+// and defaults; RunConfig paths are mixer.name and mixer.<mixer>.<field>, e.g.
+// mixer.qplex.num_kernel).
+//
+// A value type. Fields not set take the registered defaults when the mixer is built, so a config
+// holds only what a preset or a user chose.
+//
+// Example:
+//   MixerConfig c;
+//   c.name = "qplex";
+//   c.Set("qplex", "num_kernel", int64_t{10});
 #ifndef CADP_CORE_MIXERS_MIXER_CONFIG_H_
 #define CADP_CORE_MIXERS_MIXER_CONFIG_H_
 
+#include <cstdint>
+#include <map>
+#include <string>
+#include <utility>
+#include <variant>
+
 namespace cadp {
 
-enum class MixerKind {
-  kNone,   // IQL: per-agent TD losses
-  kVdn,    // Q_tot = sum_i Q_i
-  kQmix,   // monotonic hypernetwork mixing (PyMARL)
-  kQplex,  // DMAQ with Qatten weights (QPLEX)
-};
-
-// Which per-agent weights w_i(s) QPLEX uses in Q_i' = w_i Q_i + v_i (the dueling part, DMAQ's
-// lambda_i(s, u) attention, is the same in both).
-enum class QplexWeights {
-  kQatten,   // the CADP authors' dmaq_qatten: w = sum of Qatten heads, v = V(s)/N
-  kGeneral,  // the QPLEX paper's general DMAQer (mixer "dmaq"): w = |hyper_w_final(s)|, v = V(s)
-};
+// One mixer field's value: an integer, a real, a flag, or one of an enumeration's choices (held
+// by its short lower-case name, e.g. "general").
+using MixerValue = std::variant<int64_t, double, bool, std::string>;
 
 struct MixerConfig {
-  MixerKind kind = MixerKind::kQmix;
-  int embed_dim = 32;       // QMIX mixing_embed_dim; QPLEX's too
-  int hypernet_layers = 1;  // 1: PyMARL's single-layer hypernetworks; 2: PyMARL2's
-  int hypernet_embed = 64;  // hidden size of two-layer hypernetworks
-  // QPLEX (cadp-reference section 4.3; defaults as the CADP authors' QPLEX_CADP.yaml, mixer
-  // dmaq_qatten). The QPLEX paper's general configuration (its qplex.yaml, used by the matrix-game
-  // test) is qplex_weights kGeneral, qplex_adv_hypernet_layers 3, qplex_num_kernel 10,
-  // qplex_weighted_head true.
-  QplexWeights qplex_weights = QplexWeights::kQatten;
-  int qplex_attention_heads = 4;  // Qatten n_head
-  // Hidden width of the Qatten selectors and hyper_w_head (the authors' hypernet_embed).
-  int qplex_attention_embed = 64;
-  int qplex_adv_hypernet_layers = 1;  // 1, 2 or 3 layers in each DMAQ_SI_Weight extractor
-  int qplex_adv_hypernet_embed = 64;
-  int qplex_num_kernel = 4;
-  // Qatten: |hyper_w_head(s)| weights the heads; general: Q_i' = w_i Q_i + v_i (else Q_i).
-  bool qplex_weighted_head = false;
-  bool qplex_state_bias = true;          // Qatten: V(s) (else 0)
-  double qplex_attend_reg_coef = 0.001;  // Qatten: coef * sum_heads mean(logit^2) joins the loss
+  std::string name = "qmix";  // a registered mixer: none (IQL), vdn, qmix, qplex, ...
+  // Values set, by mixer and field: values["qplex"]["num_kernel"]. Values of mixers other than
+  // `name` are kept (a later change of name uses them) but do not affect the run.
+  std::map<std::string, std::map<std::string, MixerValue>> values;
+
+  // One overload per value type, so that Set("qplex", "num_kernel", 10) is an integer and
+  // Set("qplex", "weights", "general") a choice (a bare variant would find them ambiguous).
+  MixerConfig& Set(const std::string& mixer, const std::string& field, int64_t v) {
+    return SetValue(mixer, field, v);
+  }
+  MixerConfig& Set(const std::string& mixer, const std::string& field, int v) {
+    return SetValue(mixer, field, int64_t{v});
+  }
+  MixerConfig& Set(const std::string& mixer, const std::string& field, double v) {
+    return SetValue(mixer, field, v);
+  }
+  MixerConfig& Set(const std::string& mixer, const std::string& field, bool v) {
+    return SetValue(mixer, field, v);
+  }
+  MixerConfig& Set(const std::string& mixer, const std::string& field, const char* v) {
+    return SetValue(mixer, field, std::string(v));
+  }
+  MixerConfig& SetValue(const std::string& mixer, const std::string& field, MixerValue v) {
+    values[mixer][field] = std::move(v);
+    return *this;
+  }
 };
 
 }  // namespace cadp

@@ -33,7 +33,6 @@ std::vector<std::string> Names(Mixer<double>& m) {
 TEST(MixersTest, QmixHasPymarlsNamesAndSizes) {
   Rng rng(1);
   MixerConfig c;
-  c.kind = MixerKind::kQmix;
   // 5m_vs_6m: QMIX mixer parameters 25,377 (cadp-reference section 1.6).
   auto m = MakeMixer<double>(c, Spec(5, 12, 98, 4), &rng);
   ASSERT_TRUE(m.ok());
@@ -45,7 +44,7 @@ TEST(MixersTest, QmixHasPymarlsNamesAndSizes) {
   int64_t n = 0;
   for (const auto& p : (*m)->NamedParameters()) n += p.param->value.size();
   EXPECT_EQ(n, 25377);
-  c.hypernet_layers = 2;
+  c.Set("qmix", "hypernet_layers", 2);
   auto m2 = MakeMixer<double>(c, Spec(5, 12, 98, 4), &rng);
   ASSERT_TRUE(m2.ok());
   EXPECT_EQ(Names(**m2)[0], "hyper_w_1.0.weight");
@@ -55,7 +54,7 @@ TEST(MixersTest, QmixHasPymarlsNamesAndSizes) {
 TEST(MixersTest, VdnSums) {
   Rng rng(1);
   MixerConfig c;
-  c.kind = MixerKind::kVdn;
+  c.name = "vdn";
   auto m = MakeMixer<double>(c, Spec(3, 2, 4, 1), &rng);
   ASSERT_TRUE(m.ok());
   nn::Tape<double> tape;
@@ -108,8 +107,9 @@ void CheckMixerGradients(const MixerConfig& c, const EnvironmentSpec& spec) {
       [&](nn::Tape<double>& tape, const std::vector<nn::Var<double>>& in) {
         MixerInput<double> mi{qplex ? tape.Input(q) : in[0], tape.Input(s), &onehot, &maxq};
         auto out = (*m)->Forward(tape, mi);
-        if (!out.regularizer.valid()) return out.q_tot;
-        return nn::ConcatRows<double>({out.q_tot, out.regularizer});
+        std::vector<nn::Var<double>> rows = {out.q_tot};
+        for (const auto& loss : out.losses) rows.push_back(loss.value);
+        return rows.size() == 1 ? out.q_tot : nn::ConcatRows<double>(rows);
       },
       inputs, params);
   EXPECT_GT(result.checked, 0);
@@ -118,34 +118,31 @@ void CheckMixerGradients(const MixerConfig& c, const EnvironmentSpec& spec) {
 
 TEST(MixersTest, QmixGradientsMatchFiniteDifferences) {
   MixerConfig c;
-  c.embed_dim = 4;
+  c.Set("qmix", "embed_dim", 4);
   CheckMixerGradients(c, Spec(3, 2, 5, 1));
-  c.hypernet_layers = 2;
-  c.hypernet_embed = 6;
+  c.Set("qmix", "hypernet_layers", 2).Set("qmix", "hypernet_embed", 6);
   CheckMixerGradients(c, Spec(3, 2, 5, 1));
 }
 
 TEST(MixersTest, QplexGradientsMatchFiniteDifferences) {
   MixerConfig c;
-  c.kind = MixerKind::kQplex;
-  c.embed_dim = 4;
-  c.qplex_attention_embed = 5;
-  c.qplex_attention_heads = 2;
-  c.qplex_adv_hypernet_embed = 4;
-  c.qplex_num_kernel = 2;
+  c.name = "qplex";
+  c.Set("qplex", "embed_dim", 4)
+      .Set("qplex", "attention_embed", 5)
+      .Set("qplex", "attention_heads", 2)
+      .Set("qplex", "adv_hypernet_embed", 4)
+      .Set("qplex", "num_kernel", 2);
   CheckMixerGradients(c, Spec(3, 2, 8, 2));
-  c.qplex_weighted_head = true;
-  c.qplex_adv_hypernet_layers = 2;
+  c.Set("qplex", "weighted_head", true).Set("qplex", "adv_hypernet_layers", 2);
   CheckMixerGradients(c, Spec(3, 2, 8, 2));
-  c.qplex_weights = QplexWeights::kGeneral;
-  c.qplex_adv_hypernet_layers = 3;
+  c.Set("qplex", "weights", "general").Set("qplex", "adv_hypernet_layers", 3);
   CheckMixerGradients(c, Spec(3, 2, 8, 2));
 }
 
 TEST(MixersTest, QplexNeedsUnitDim) {
   Rng rng(1);
   MixerConfig c;
-  c.kind = MixerKind::kQplex;
+  c.name = "qplex";
   auto m = MakeMixer<double>(c, Spec(3, 2, 8, 0), &rng);
   EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument);
 }

@@ -16,7 +16,8 @@ namespace cadp {
 template <typename T>
 class QmixMixer : public Mixer<T> {
  public:
-  QmixMixer(const MixerConfig& config, int n_agents, int state_size, Rng* rng);
+  // Fields embed_dim, hypernet_layers, hypernet_embed (registered in qmix.cc).
+  QmixMixer(const MixerParams& params, const EnvironmentSpec& spec, Rng* rng);
   MixerOutput<T> Forward(nn::Tape<T>& tape, const MixerInput<T>& input) override;
   // hyper_w_1, hyper_w_final, hyper_b_1, V (PyMARL's order).
   void AppendParameters(absl::string_view prefix, nn::ParameterList<T>* out) override;

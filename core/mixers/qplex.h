@@ -5,13 +5,14 @@
 //   Q_tot = V_tot + A_tot,
 // with maxQ_i' = w_i max_a Q_i + v_i and the DMAQ_SI_Weight attention
 //   lambda_i = sum_k (|key_k(s)| + 1e-10) sigmoid(agents_k(s))_i sigmoid(action_k([s; u]))_i.
-// Per-agent weights (MixerConfig::qplex_weights):
+// Per-agent weights (field `weights`; the fields are registered in qplex.cc):
 //   kQatten (the CADP authors' dmaq_qatten): w_i = sum_h softmax_i(sel_h(s) . key_h(u_i) /
-//     sqrt(E)) (times |hyper_w_head(s)|_h with qplex_weighted_head) + 1e-10, where u_i is agent
-//     i's block of unit_dim state entries; v_i = V(s)/N (0 without qplex_state_bias). The
-//     regularizer coef * sum_h mean(logit_h^2) is returned for the loss.
+//     sqrt(E)) (times |hyper_w_head(s)|_h with weighted_head) + 1e-10, where u_i is agent
+//     i's block of unit_dim state entries; v_i = V(s)/N (0 without state_bias). The
+//     regularizer attend_reg_coef * sum_h mean(logit_h^2) is returned as the loss term
+//     "attend_reg".
 //   kGeneral (the QPLEX paper's DMAQer, mixer "dmaq"): w = |hyper_w_final(s)| + 1e-10 and
-//     v = V(s) [N] (applied with qplex_weighted_head); no regularizer.
+//     v = V(s) [N] (applied with weighted_head); no regularizer.
 // Names follow the PyTorch modules: attention_weight.{key_extractors.h, selector_extractors.h.0,
 // selector_extractors.h.2, hyper_w_head.0/.2, V.0/.2}, hyper_w_final.0/.2, V.0/.2,
 // si_weight.{key,agents,action}_extractors.k[.0/.2/.4].
@@ -28,7 +29,7 @@ namespace cadp {
 template <typename T>
 class QplexMixer : public Mixer<T> {
  public:
-  QplexMixer(const MixerConfig& config, const EnvironmentSpec& spec, Rng* rng);
+  QplexMixer(const MixerParams& params, const EnvironmentSpec& spec, Rng* rng);
   MixerOutput<T> Forward(nn::Tape<T>& tape, const MixerInput<T>& input) override;
   bool needs_actions() const override { return true; }
   void AppendParameters(absl::string_view prefix, nn::ParameterList<T>* out) override;
@@ -38,7 +39,17 @@ class QplexMixer : public Mixer<T> {
   std::pair<nn::Var<T>, nn::Var<T>> Weights(nn::Tape<T>& tape, nn::Var<T> s, nn::Var<T>* reg);
   nn::Var<T> Lambda(nn::Tape<T>& tape, nn::Var<T> s, const nn::Matrix<T>& actions_onehot);
 
-  MixerConfig config_;
+  // The registered fields, read once.
+  struct Options {
+    bool qatten;  // weights "qatten" (else "general")
+    int embed_dim, attention_heads, attention_embed, adv_hypernet_layers, adv_hypernet_embed,
+        num_kernel;
+    bool weighted_head, state_bias;
+    double attend_reg_coef;
+  };
+  static Options ReadOptions(const MixerParams& params);
+
+  Options opt_;
   int n_agents_, n_actions_, state_size_, unit_dim_;
   // Qatten.
   std::vector<std::unique_ptr<nn::Linear<T>>> key_extractors_;

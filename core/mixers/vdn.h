@@ -10,8 +10,10 @@ namespace cadp {
 template <typename T>
 class VdnMixer : public Mixer<T> {
  public:
+  VdnMixer() = default;
+  VdnMixer(const MixerParams&, const EnvironmentSpec&, Rng*) {}
   MixerOutput<T> Forward(nn::Tape<T>&, const MixerInput<T>& input) override {
-    return {nn::SumCols(input.agent_qs), nn::Var<T>()};
+    return {nn::SumCols(input.agent_qs), {}};
   }
   void AppendParameters(absl::string_view, nn::ParameterList<T>*) override {}
 };

@@ -10,21 +10,21 @@ struct PresetDef {
   const char* name;
   const char* description;
   AgentKind agent;
-  MixerKind mixer;
+  const char* mixer;  // a registered mixer (core/mixers/registry.h)
   double alpha;  // the authors' config value (QMIX_CADP 0.5; VDN_CADP and QPLEX_CADP 1.0)
 };
 
 constexpr PresetDef kPresets[] = {
     {"qmix_cadp", "CADP on QMIX (the paper's main method; authors' QMIX_CADP config)",
-     AgentKind::kCadp, MixerKind::kQmix, 0.5},
-    {"vdn_cadp", "CADP on VDN (authors' VDN_CADP config)", AgentKind::kCadp, MixerKind::kVdn, 1.0},
+     AgentKind::kCadp, "qmix", 0.5},
+    {"vdn_cadp", "CADP on VDN (authors' VDN_CADP config)", AgentKind::kCadp, "vdn", 1.0},
     {"qplex_cadp", "CADP on QPLEX (authors' QPLEX_CADP config, with the pruning loss applied)",
-     AgentKind::kCadp, MixerKind::kQplex, 1.0},
-    {"qmix", "QMIX with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kQmix, 0.0},
-    {"vdn", "VDN with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kVdn, 0.0},
-    {"qplex", "QPLEX (DMAQ-Qatten) with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kQplex,
+     AgentKind::kCadp, "qplex", 1.0},
+    {"qmix", "QMIX with PyMARL's RNN agent", AgentKind::kRnn, "qmix", 0.0},
+    {"vdn", "VDN with PyMARL's RNN agent", AgentKind::kRnn, "vdn", 0.0},
+    {"qplex", "QPLEX (DMAQ-Qatten) with PyMARL's RNN agent", AgentKind::kRnn, "qplex",
      0.0},
-    {"iql", "Independent Q-learning with PyMARL's RNN agent", AgentKind::kRnn, MixerKind::kNone,
+    {"iql", "Independent Q-learning with PyMARL's RNN agent", AgentKind::kRnn, "none",
      0.0},
 };
 
@@ -73,7 +73,7 @@ absl::StatusOr<RunConfig> PresetConfig(absl::string_view preset, absl::string_vi
     RunConfig c;  // defaults: the authors' QMIX_CADP + sc2 values (cadp-reference 5.2)
     c.scenario = std::string(scenario);
     c.agent.kind = p.agent;
-    c.mixer.kind = p.mixer;
+    c.mixer.name = p.mixer;
     c.pruning.alpha = p.alpha;
     c.t_max = 1050000;
     c.pruning.start_t_env = 700000;

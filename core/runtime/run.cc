@@ -14,15 +14,16 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
-#include "core/envs/registry.h"
 #include "core/envs/episode_batch.h"
+#include "core/envs/registry.h"
 #include "core/learners/q_learner.h"
-#include "core/util/parallel.h"
+#include "core/mixers/registry.h"
 #include "core/nn/serialize.h"
 #include "core/runtime/episode_runner.h"
 #include "core/runtime/epsilon_schedule.h"
 #include "core/runtime/replay_buffer.h"
 #include "core/util/logging.h"
+#include "core/util/parallel.h"
 #include "core/util/status_macros.h"
 
 namespace cadp {
@@ -84,19 +85,21 @@ RunMemory EstimateRunMemory(const RunConfig& c, const EnvironmentSpec& spec) {
   const double h = c.agent.hidden_dim, e = c.agent.attention_embed_dim,
                heads = c.agent.attention_heads, n = spec.n_agents;
   const double per_agent = 12 * h + heads * (3 * e + n) + 2 * (spec.obs_size + spec.n_actions + n);
-  const double mixer_embed = std::max(c.mixer.embed_dim, c.mixer.qplex_attention_embed);
-  const double per_step = (n + 3) * mixer_embed * (c.mixer.hypernet_layers == 2 ? 2 : 1) +
-                          c.mixer.qplex_num_kernel * n * 4 + spec.state_size;
+  // The mixer's own estimates (core/mixers/registry.h); a config that does not resolve has been
+  // rejected by validation before any estimate is asked for, and counts no mixer here.
+  const MixerType* mixer = FindMixerType(c.mixer.name);
+  const auto mixer_params = ResolveMixerParams(c.mixer);
+  const auto mixer_estimate = [&](const auto& fn) {
+    return mixer != nullptr && mixer_params.ok() && fn ? fn(*mixer_params, spec) : 0.0;
+  };
+  const double per_step = mixer != nullptr ? mixer_estimate(mixer->activations_per_row) : 0.0;
   m.batch_bytes = static_cast<int64_t>(2 * rows * (n * per_agent + per_step) * sizeof(float));
   // Weights, gradients, two Adam moments, the target copy and the acting snapshot: six copies.
   const double in = spec.obs_size + spec.n_actions + n;
   const double agent_params = in * h + 3 * 2 * h * h + h * (spec.n_actions + 1) +
                               heads * 3 * h * e + heads * e * h;
-  const double hyper = c.mixer.hypernet_layers == 2 ? c.mixer.hypernet_embed : 1.0;
-  const double mixer_params = spec.state_size * hyper * (n + 3) * mixer_embed +
-                              c.mixer.qplex_num_kernel * spec.state_size *
-                                  c.mixer.qplex_adv_hypernet_embed * 3;
-  m.parameter_bytes = static_cast<int64_t>(6 * (agent_params + mixer_params) * sizeof(float));
+  const double mixer_count = mixer != nullptr ? mixer_estimate(mixer->parameter_count) : 0.0;
+  m.parameter_bytes = static_cast<int64_t>(6 * (agent_params + mixer_count) * sizeof(float));
   return m;
 }
 

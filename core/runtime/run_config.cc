@@ -9,6 +9,9 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/synchronization/mutex.h"
+#include "core/mixers/registry.h"
+#include "core/util/logging.h"
 #include "core/util/status_macros.h"
 
 namespace cadp {
@@ -43,19 +46,62 @@ const EnumNames<AgentKind> kAgentKinds{"AGENT_KIND_",
                                        {{"RNN", AgentKind::kRnn}, {"CADP", AgentKind::kCadp}}};
 const EnumNames<AdvicePath> kAdvicePaths{
     "ADVICE_PATH_", {{"HEAD", AdvicePath::kHead}, {"RECURRENT", AdvicePath::kRecurrent}}};
-const EnumNames<MixerKind> kMixerKinds{"MIXER_KIND_",
-                                       {{"NONE", MixerKind::kNone},
-                                        {"VDN", MixerKind::kVdn},
-                                        {"QMIX", MixerKind::kQmix},
-                                        {"QPLEX", MixerKind::kQplex}}};
-const EnumNames<QplexWeights> kQplexWeights{
-    "QPLEX_WEIGHTS_", {{"QATTEN", QplexWeights::kQatten}, {"GENERAL", QplexWeights::kGeneral}}};
 const EnumNames<OptimizerKind> kOptimizers{
     "OPTIMIZER_", {{"ADAM", OptimizerKind::kAdam}, {"RMSPROP", OptimizerKind::kRmsProp}}};
 const EnumNames<PruningNormalization> kNormalizations{
     "PRUNING_NORMALIZATION_",
     {{"MEAN_ENTRIES", PruningNormalization::kMeanEntries},
      {"SUM_AGENTS", PruningNormalization::kSumAgents}}};
+
+std::string KnownMixerNames() {
+  std::vector<std::string> names;
+  for (const MixerType* t : MixerTypes()) names.push_back(t->name);
+  return absl::StrJoin(names, ", ");
+}
+
+// Old names (before the mixer registry) are accepted with one warning per name per process, so
+// config.json files and clients of that time keep working.
+void WarnLegacyPath(absl::string_view path, absl::string_view now) {
+  static absl::Mutex mu(absl::kConstInit);
+  static auto* warned = new std::set<std::string>();
+  absl::MutexLock lock(&mu);
+  if (warned->insert(std::string(path)).second) {
+    CADP_LOG(WARNING) << "config field " << path << " is an old name; use " << now;
+  }
+}
+
+// mixer.kind (MIXER_KIND_QPLEX, qplex) and the flat mixer fields of the code before the registry
+// (mixer.embed_dim, mixer.qplex_num_kernel, ...). NOT_FOUND when `field` is not one of them.
+absl::Status SetLegacyMixerField(RunConfig* config, absl::string_view field,
+                                 absl::string_view value) {
+  if (field == "kind") {
+    std::string name = absl::AsciiStrToLower(value);
+    if (absl::StartsWith(name, "mixer_kind_")) name = name.substr(std::string("mixer_kind_").size());
+    WarnLegacyPath("mixer.kind", "mixer.name");
+    if (FindMixerType(name) == nullptr) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "mixer.kind: '", value, "' is not a registered mixer (", KnownMixerNames(), ")"));
+    }
+    config->mixer.name = name;
+    return absl::OkStatus();
+  }
+  const auto targets = LegacyMixerFieldTargets(field);
+  if (targets.empty()) return absl::NotFoundError("not an old mixer field");
+  std::vector<std::string> now;
+  for (const auto& [mixer, name] : targets) {
+    RETURN_IF_ERROR(SetMixerField(&config->mixer, mixer, name, value));
+    now.push_back(absl::StrCat("mixer.", mixer, ".", name));
+  }
+  WarnLegacyPath(absl::StrCat("mixer.", field), absl::StrJoin(now, " / "));
+  return absl::OkStatus();
+}
+
+Json MixerValueJson(const MixerFieldSpec& spec, const MixerValue& v) {
+  if (const auto* i = std::get_if<int64_t>(&v)) return Json(*i);
+  if (const auto* d = std::get_if<double>(&v)) return Json(*d);
+  if (const auto* b = std::get_if<bool>(&v)) return Json(*b);
+  return Json(MixerValueText(spec, v));
+}
 
 // A field: its path, how to write it as JSON, and how to set it from text.
 struct Field {
@@ -73,13 +119,7 @@ Field IntField(std::string path, Member member) {
   return {path, [member](const RunConfig& c) { return Json(static_cast<int64_t>(member(c))); },
           [path, member](RunConfig& c, absl::string_view v) -> absl::Status {
             int64_t x;
-            double d;
-            if (absl::SimpleAtoi(v, &x)) {
-            } else if (absl::SimpleAtod(v, &d) && std::floor(d) == d && std::fabs(d) < 9e15) {
-              x = static_cast<int64_t>(d);  // 4e5 or 400000.0 from JSON
-            } else {
-              return Expected(path, v, "an integer");
-            }
+            if (!ParseJsonInteger(v, &x)) return Expected(path, v, "an integer");
             member(c) = static_cast<std::remove_reference_t<decltype(member(c))>>(x);
             return absl::OkStatus();
           }};
@@ -143,19 +183,17 @@ const std::vector<Field>& Fields() {
       BoolField("agent.input_last_action", CADP_M(agent.input_last_action)),
       BoolField("agent.input_agent_id", CADP_M(agent.input_agent_id)),
       BoolField("agent.mask_dead_agents", CADP_M(agent.mask_dead_agents)),
-      EnumField("mixer.kind", kMixerKinds, CADP_M(mixer.kind)),
-      IntField("mixer.embed_dim", CADP_M(mixer.embed_dim)),
-      IntField("mixer.hypernet_layers", CADP_M(mixer.hypernet_layers)),
-      IntField("mixer.hypernet_embed", CADP_M(mixer.hypernet_embed)),
-      IntField("mixer.qplex_attention_heads", CADP_M(mixer.qplex_attention_heads)),
-      IntField("mixer.qplex_attention_embed", CADP_M(mixer.qplex_attention_embed)),
-      IntField("mixer.qplex_adv_hypernet_layers", CADP_M(mixer.qplex_adv_hypernet_layers)),
-      BoolField("mixer.qplex_weighted_head", CADP_M(mixer.qplex_weighted_head)),
-      EnumField("mixer.qplex_weights", kQplexWeights, CADP_M(mixer.qplex_weights)),
-      IntField("mixer.qplex_adv_hypernet_embed", CADP_M(mixer.qplex_adv_hypernet_embed)),
-      IntField("mixer.qplex_num_kernel", CADP_M(mixer.qplex_num_kernel)),
-      BoolField("mixer.qplex_state_bias", CADP_M(mixer.qplex_state_bias)),
-      DoubleField("mixer.qplex_attend_reg_coef", CADP_M(mixer.qplex_attend_reg_coef)),
+      // The mixer's own fields are the registry's (mixer.<mixer>.<field>, SetRunConfigField).
+      {"mixer.name", [](const RunConfig& c) { return Json(c.mixer.name); },
+       [](RunConfig& c, absl::string_view v) -> absl::Status {
+         if (FindMixerType(v) == nullptr) {
+           return absl::InvalidArgumentError(absl::StrCat("mixer.name: '", v,
+                                                          "' is not a registered mixer (",
+                                                          KnownMixerNames(), ")"));
+         }
+         c.mixer.name = std::string(v);
+         return absl::OkStatus();
+       }},
       EnumField("learner.optimizer", kOptimizers, CADP_M(learner.optimizer)),
       DoubleField("learner.lr", CADP_M(learner.lr)),
       DoubleField("learner.gamma", CADP_M(learner.gamma)),
@@ -232,6 +270,15 @@ absl::Status SetRunConfigField(RunConfig* config, absl::string_view path, absl::
   for (const Field& f : Fields()) {
     if (f.path == path) return f.set(*config, value);
   }
+  if (absl::StartsWith(path, "mixer.")) {
+    const absl::string_view rest = path.substr(std::string("mixer.").size());
+    const size_t dot = rest.find('.');
+    if (dot != absl::string_view::npos) {
+      return SetMixerField(&config->mixer, rest.substr(0, dot), rest.substr(dot + 1), value);
+    }
+    const absl::Status legacy = SetLegacyMixerField(config, rest, value);
+    if (!absl::IsNotFound(legacy)) return legacy;
+  }
   return absl::InvalidArgumentError(absl::StrCat(
       "unknown config field '", path, "'; known: ", absl::StrJoin(RunConfigFieldPaths(), ", "),
       ", env_options.<name>"));
@@ -268,6 +315,21 @@ Json RunConfigToJson(const RunConfig& config) {
     const std::string group = f.path.substr(0, dot);
     Json section = out[group].is_object() ? out[group] : Json::Object();
     section.Set(f.path.substr(dot + 1), f.get(config));
+    if (f.path == "mixer.name") {
+      // The chosen mixer's fields, resolved over its defaults: {"name": "qplex", "qplex": {...}}.
+      // A config that does not resolve (an unknown name) writes its name alone; validation says
+      // what is wrong.
+      const MixerType* type = FindMixerType(config.mixer.name);
+      auto params = ResolveMixerParams(config.mixer);
+      if (type != nullptr && params.ok() && !type->fields.empty()) {
+        Json fields = Json::Object();
+        for (size_t k = 0; k < type->fields.size(); ++k) {
+          fields.Set(type->fields[k].name,
+                     MixerValueJson(type->fields[k], params->values()[k].second));
+        }
+        section.Set(config.mixer.name, fields);
+      }
+    }
     out.Set(group, section);
   }
   return out;
@@ -275,7 +337,15 @@ Json RunConfigToJson(const RunConfig& config) {
 
 std::vector<std::string> RunConfigFieldPaths() {
   std::vector<std::string> out;
-  for (const Field& f : Fields()) out.push_back(f.path);
+  for (const Field& f : Fields()) {
+    out.push_back(f.path);
+    if (f.path != "mixer.name") continue;
+    for (const MixerType* type : MixerTypes()) {
+      for (const MixerFieldSpec& field : type->fields) {
+        out.push_back(absl::StrCat("mixer.", type->name, ".", field.name));
+      }
+    }
+  }
   return out;
 }
 
@@ -342,11 +412,7 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
   if (c.agent.hidden_dim < 1) return bad("agent.hidden_dim", "must be positive");
   if (c.agent.attention_heads < 1) return bad("agent.attention_heads", "must be positive");
   if (c.agent.attention_embed_dim < 1) return bad("agent.attention_embed_dim", "must be positive");
-  if (c.mixer.embed_dim < 1) return bad("mixer.embed_dim", "must be positive");
-  if (c.mixer.hypernet_layers != 1 && c.mixer.hypernet_layers != 2) {
-    return bad("mixer.hypernet_layers", "must be 1 or 2");
-  }
-  if (c.mixer.hypernet_embed < 1) return bad("mixer.hypernet_embed", "must be positive");
+  RETURN_IF_ERROR(ValidateMixerFields(c.mixer));  // the registered ranges; the environment later
   if (c.learner.lr <= 0) return bad("learner.lr", "must be positive");
   if (c.learner.gamma < 0 || c.learner.gamma > 1) return bad("learner.gamma", "must be in [0, 1]");
   if (c.learner.batch_size < 1) return bad("learner.batch_size", "must be positive");
@@ -389,15 +455,6 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
                                std::tuple{"agent.attention_heads", c.agent.attention_heads, 64},
                                std::tuple{"agent.attention_embed_dim", c.agent.attention_embed_dim,
                                           4096},
-                               std::tuple{"mixer.embed_dim", c.mixer.embed_dim, 4096},
-                               std::tuple{"mixer.hypernet_embed", c.mixer.hypernet_embed, 4096},
-                               std::tuple{"mixer.qplex_attention_heads",
-                                          c.mixer.qplex_attention_heads, 64},
-                               std::tuple{"mixer.qplex_attention_embed",
-                                          c.mixer.qplex_attention_embed, 4096},
-                               std::tuple{"mixer.qplex_adv_hypernet_embed",
-                                          c.mixer.qplex_adv_hypernet_embed, 4096},
-                               std::tuple{"mixer.qplex_num_kernel", c.mixer.qplex_num_kernel, 64},
                                std::tuple{"learner.batch_size", c.learner.batch_size, 4096},
                                std::tuple{"learner.buffer_size", c.learner.buffer_size, 1000000},
                                std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes,

@@ -9,14 +9,14 @@ namespace {
 TEST(RunConfigTest, OverridesSetFieldsByPath) {
   RunConfig c;
   ASSERT_TRUE(ApplyRunConfigOverride(&c, "agent.hidden_dim=128").ok());
-  ASSERT_TRUE(ApplyRunConfigOverride(&c, "mixer.kind=vdn").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "mixer.name=vdn").ok());
   ASSERT_TRUE(ApplyRunConfigOverride(&c, "agent.advice_path=ADVICE_PATH_RECURRENT").ok());
   ASSERT_TRUE(ApplyRunConfigOverride(&c, "pruning.alpha=1.5").ok());
   ASSERT_TRUE(ApplyRunConfigOverride(&c, "learner.double_q=false").ok());
   ASSERT_TRUE(ApplyRunConfigOverride(&c, "env_options.sight_range=5").ok());
   ASSERT_TRUE(ApplyRunConfigOverride(&c, "t_max=4e5").ok());
   EXPECT_EQ(c.agent.hidden_dim, 128);
-  EXPECT_EQ(c.mixer.kind, MixerKind::kVdn);
+  EXPECT_EQ(c.mixer.name, "vdn");
   EXPECT_EQ(c.agent.advice_path, AdvicePath::kRecurrent);
   EXPECT_EQ(c.pruning.alpha, 1.5);
   EXPECT_FALSE(c.learner.double_q);
@@ -32,8 +32,10 @@ TEST(RunConfigTest, BadOverridesNameTheField) {
   EXPECT_NE(st.message().find("agent.hidden_dim"), std::string::npos);  // lists known ones
   st = ApplyRunConfigOverride(&c, "agent.hidden_dim=big");
   EXPECT_NE(st.message().find("agent.hidden_dim"), std::string::npos);
-  st = ApplyRunConfigOverride(&c, "mixer.kind=qtran");
-  EXPECT_NE(st.message().find("MIXER_KIND_QPLEX"), std::string::npos);
+  st = ApplyRunConfigOverride(&c, "mixer.name=qtran");
+  EXPECT_NE(st.message().find("qplex"), std::string::npos) << st;  // lists the registered ones
+  st = ApplyRunConfigOverride(&c, "mixer.qplex.num_kernels=3");
+  EXPECT_NE(st.message().find("num_kernel"), std::string::npos) << st;
   EXPECT_EQ(ApplyRunConfigOverride(&c, "no_equals_sign").code(),
             absl::StatusCode::kInvalidArgument);
   c.scenario = "combat/3m";
@@ -47,7 +49,7 @@ TEST(RunConfigTest, BadOverridesNameTheField) {
 TEST(RunConfigTest, SizesHaveUpperBounds) {
   for (auto [path, value] : {std::pair{"agent.hidden_dim", "100000"},
                              std::pair{"agent.attention_heads", "65"},
-                             std::pair{"mixer.embed_dim", "5000"},
+                             std::pair{"mixer.qmix.embed_dim", "5000"},
                              std::pair{"learner.batch_size", "5000"},
                              std::pair{"learner.buffer_size", "2000000000"},
                              std::pair{"evaluation.test_episodes", "1000000"}}) {
@@ -58,7 +60,9 @@ TEST(RunConfigTest, SizesHaveUpperBounds) {
     const absl::Status st = ValidateRunConfig(*c);
     EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << path;
     EXPECT_NE(st.message().find(path), std::string::npos) << st;
-    EXPECT_NE(st.message().find("at most"), std::string::npos) << st;
+    EXPECT_TRUE(st.message().find("at most") != std::string::npos ||
+                st.message().find("must be in [1, 4096]") != std::string::npos)
+        << st;
   }
   auto c = PresetConfig("qmix_cadp", "combat/3m");
   ASSERT_TRUE(c.ok());
@@ -73,7 +77,10 @@ TEST(RunConfigTest, JsonRoundTripKeepsEveryField) {
   c->agent.attention_heads = 2;
   const Json json = RunConfigToJson(*c);
   EXPECT_EQ(json["agent"]["kind"].string(), "AGENT_KIND_CADP");
-  EXPECT_EQ(json["mixer"]["kind"].string(), "MIXER_KIND_QPLEX");
+  EXPECT_EQ(json["mixer"]["name"].string(), "qplex");
+  EXPECT_EQ(json["mixer"]["qplex"]["weights"].string(), "QPLEX_WEIGHTS_QATTEN");
+  EXPECT_EQ(json["mixer"]["qplex"]["num_kernel"].number(), 4);
+  EXPECT_TRUE(json["mixer"]["qmix"].is_null());  // only the chosen mixer's fields
   RunConfig back;
   ASSERT_TRUE(ApplyRunConfigJson(&back, *Json::Parse(json.Dump())).ok());
   EXPECT_EQ(RunConfigToJson(back).Dump(), json.Dump());
@@ -82,6 +89,30 @@ TEST(RunConfigTest, JsonRoundTripKeepsEveryField) {
   ASSERT_TRUE(ApplyRunConfigJson(&s, *Json::Parse(R"({"t_max": "1234", "seed": "7"})")).ok());
   EXPECT_EQ(s.t_max, 1234);
   EXPECT_EQ(s.seed, 7u);
+}
+
+// Config files and requests written before the mixer registry keep working: mixer.kind and the
+// flat mixer fields map onto mixer.name and mixer.<mixer>.<field>.
+TEST(RunConfigTest, OldFlatMixerFieldsStillApply) {
+  RunConfig c;
+  const char* old = R"({"mixer": {"kind": "MIXER_KIND_QPLEX", "embed_dim": 4, "hypernet_layers": 2,
+                        "qplex_weights": "QPLEX_WEIGHTS_GENERAL", "qplex_num_kernel": 2,
+                        "qplex_state_bias": false, "qplex_attend_reg_coef": 0.01}})";
+  ASSERT_TRUE(ApplyRunConfigJson(&c, *Json::Parse(old)).ok());
+  EXPECT_EQ(c.mixer.name, "qplex");
+  const Json json = RunConfigToJson(c);
+  EXPECT_EQ(json["mixer"]["qplex"]["embed_dim"].number(), 4);
+  EXPECT_EQ(json["mixer"]["qplex"]["num_kernel"].number(), 2);
+  EXPECT_EQ(json["mixer"]["qplex"]["weights"].string(), "QPLEX_WEIGHTS_GENERAL");
+  EXPECT_FALSE(json["mixer"]["qplex"]["state_bias"].boolean());
+  EXPECT_EQ(json["mixer"]["qplex"]["attend_reg_coef"].number(), 0.01);
+  c.mixer.name = "qmix";  // embed_dim was shared: it reached QMIX too
+  EXPECT_EQ(RunConfigToJson(c)["mixer"]["qmix"]["embed_dim"].number(), 4);
+  EXPECT_EQ(RunConfigToJson(c)["mixer"]["qmix"]["hypernet_layers"].number(), 2);
+  EXPECT_TRUE(ApplyRunConfigOverride(&c, "mixer.kind=vdn").ok());
+  EXPECT_EQ(c.mixer.name, "vdn");
+  EXPECT_EQ(ApplyRunConfigOverride(&c, "mixer.qplex_num_kernels=3").code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(PresetsTest, PaperValuesPerScenario) {
@@ -94,9 +125,9 @@ TEST(PresetsTest, PaperValuesPerScenario) {
   EXPECT_EQ(three_m->t_max, 400000);
   EXPECT_EQ(three_m->pruning.start_t_env, 150000);
   EXPECT_EQ(three_m->pruning.alpha, 1.0);
-  EXPECT_EQ(PresetConfig("vdn_cadp", "")->mixer.kind, MixerKind::kVdn);
+  EXPECT_EQ(PresetConfig("vdn_cadp", "")->mixer.name, "vdn");
   EXPECT_EQ(PresetConfig("iql", "")->agent.kind, AgentKind::kRnn);
-  EXPECT_EQ(PresetConfig("iql", "")->mixer.kind, MixerKind::kNone);
+  EXPECT_EQ(PresetConfig("iql", "")->mixer.name, "none");
   EXPECT_EQ(PresetConfig("nope", "").status().code(), absl::StatusCode::kNotFound);
   for (const PresetInfo& p : ListPresets()) {
     auto c = PresetConfig(p.name, "combat/3m");

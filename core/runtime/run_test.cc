@@ -27,7 +27,7 @@ RunConfig SmallConfig(int64_t t_max) {
   c.agent.hidden_dim = 16;
   c.agent.attention_embed_dim = 8;
   c.agent.attention_heads = 2;
-  c.mixer.embed_dim = 8;
+  c.mixer.Set("qmix", "embed_dim", 8);
   c.evaluation.test_interval = 500;
   c.evaluation.test_episodes = 2;
   c.pruning.start_t_env = 600;

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
 namespace cadp {
@@ -334,6 +335,16 @@ void Json::Set(absl::string_view key, Json value) {
     }
   }
   members_.emplace_back(std::string(key), std::move(value));
+}
+
+bool ParseJsonInteger(absl::string_view text, int64_t* out) {
+  if (absl::SimpleAtoi(text, out)) return true;
+  double d;
+  if (absl::SimpleAtod(text, &d) && std::floor(d) == d && std::fabs(d) < 9e15) {
+    *out = static_cast<int64_t>(d);
+    return true;
+  }
+  return false;
 }
 
 }  // namespace cadp

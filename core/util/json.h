@@ -65,6 +65,10 @@ class Json {
   Members members_;
 };
 
+// An integer given as text from JSON or a command line: "400000", and also "4e5" or "400000.0",
+// which JSON writers produce for integers held in doubles. False for anything else.
+bool ParseJsonInteger(absl::string_view text, int64_t* out);
+
 }  // namespace cadp
 
 #endif  // CADP_CORE_UTIL_JSON_H_

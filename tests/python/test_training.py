@@ -407,17 +407,23 @@ def test_sigterm_checkpoints_and_pauses_running_runs(tmp_path):
 
 def test_every_run_config_field_reaches_the_engine(trained):
     """Each field of cadp.v1.RunConfig (and of its parts) has an engine counterpart: the presets'
-    configs, written by the engine, set every one of them."""
+    configs, written by the engine, set every one of them (a mixer's section in the presets that
+    use that mixer). Deprecated fields are read but never written."""
     from cadp_client import _proto as pb
     _, client, _ = trained
-    config = next(p for p in client.presets() if p["name"] == "qplex_cadp")["config"]
+    configs = [p["config"] for p in client.presets()]
 
-    def check(descriptor, values, path):
+    def check(descriptor, values_list, path):
         for field in descriptor.fields:
-            if field.name in ("scenario", "env_options"):
+            if field.name in ("scenario", "env_options") or field.GetOptions().deprecated:
                 continue  # presets fix no scenario; options are a free map
-            assert field.name in values, "%s%s is not filled by the engine" % (path, field.name)
+            present = [v[field.name] for v in values_list if field.name in v]
+            assert present, "%s%s is not filled by the engine" % (path, field.name)
             if field.message_type is not None:
-                check(field.message_type, values[field.name], path + field.name + ".")
+                check(field.message_type, present, path + field.name + ".")
 
-    check(pb.training_pb2.RunConfig.DESCRIPTOR, config, "")
+    check(pb.training_pb2.RunConfig.DESCRIPTOR, configs, "")
+    deprecated = [f.name for f in pb.training_pb2.MixerConfig.DESCRIPTOR.fields
+                  if f.GetOptions().deprecated]
+    assert "kind" in deprecated and "qplex_num_kernel" in deprecated
+    assert not any(name in c["mixer"] for c in configs for name in deprecated)
