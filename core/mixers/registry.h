@@ -14,7 +14,8 @@
 //   CADP_REGISTER_MIXER(qmix, MixerType{
 //       .name = "qmix", .description = "...",
 //       .fields = {MixerFieldSpec::Int("embed_dim", 32, 1, 4096, "mixing embedding size")},
-//       .make_float = MakeMixerOf<QmixMixer, float>, .make_double = MakeMixerOf<QmixMixer, double>});
+//       .make_float = MakeMixerOf<QmixMixer, float>,
+//       .make_double = MakeMixerOf<QmixMixer, double>});
 #ifndef CADP_CORE_MIXERS_REGISTRY_H_
 #define CADP_CORE_MIXERS_REGISTRY_H_
 

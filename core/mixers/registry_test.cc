@@ -139,7 +139,8 @@ TEST(MixerRegistryTest, DeclaredParameterCountsMatchTheBuiltMixers) {
     double built = 0;
     for (const auto& p : (*m)->NamedParameters()) built += p.param->value.size();
     const MixerType& type = *FindMixerType(c.name);
-    const double declared = type.parameter_count ? type.parameter_count(*ResolveMixerParams(c), spec) : 0;
+    const double declared =
+        type.parameter_count ? type.parameter_count(*ResolveMixerParams(c), spec) : 0;
     EXPECT_EQ(declared, built) << c.name;
   }
 }

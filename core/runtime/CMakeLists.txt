@@ -5,6 +5,9 @@ add_library(cadp_runtime
   presets.cc
   replay_buffer.cc
   run.cc
+  run_checkpoint.cc
+  run_evaluation.cc
+  run_files.cc
   run_config.cc
 )
 target_link_libraries(cadp_runtime PUBLIC cadp_learners cadp_envs cadp_nn cadp_util)

@@ -9,6 +9,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/strip.h"
 #include "absl/synchronization/mutex.h"
 #include "core/mixers/registry.h"
 #include "core/util/logging.h"
@@ -75,8 +76,10 @@ void WarnLegacyPath(absl::string_view path, absl::string_view now) {
 absl::Status SetLegacyMixerField(RunConfig* config, absl::string_view field,
                                  absl::string_view value) {
   if (field == "kind") {
-    std::string name = absl::AsciiStrToLower(value);
-    if (absl::StartsWith(name, "mixer_kind_")) name = name.substr(std::string("mixer_kind_").size());
+    const std::string lower = absl::AsciiStrToLower(value);
+    absl::string_view name_view = lower;
+    absl::ConsumePrefix(&name_view, "mixer_kind_");
+    const std::string name(name_view);
     WarnLegacyPath("mixer.kind", "mixer.name");
     if (FindMixerType(name) == nullptr) {
       return absl::InvalidArgumentError(absl::StrCat(
