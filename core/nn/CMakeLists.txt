@@ -1,8 +1,15 @@
 # core/nn: tensors on Eigen, the autodiff tape, ops, layers, optimizers, serialization.
+# The ops (ops.h) are defined by topic in ops_*.cc; ops_internal.h holds what they share.
 add_library(cadp_nn
   gemm.cc
   tape.cc
-  ops.cc
+  ops_products.cc
+  ops_elementwise.cc
+  ops_rowwise.cc
+  ops_shape.cc
+  ops_reductions.cc
+  ops_gru.cc
+  ops_attention.cc
   parameter.cc
   layers.cc
   optim.cc

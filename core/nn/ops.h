@@ -12,6 +12,11 @@
 //   auto z = LinearOp(x, tape.Param(&w), tape.Param(&b), Activation::kRelu);  // the same, fused
 //   auto taken = GatherCols(y, actions);             // [R, 1], the chosen action's value
 //   auto loss = MaskedMean(Square(Sub(taken, target)), mask);
+//
+// The definitions, by topic (each instantiated for float and double): ops_products.cc,
+// ops_elementwise.cc (elementwise and unary), ops_rowwise.cc, ops_shape.cc (shape and indexing),
+// ops_reductions.cc (reductions and losses), and the fused kernels in ops_gru.cc and
+// ops_attention.cc.
 #ifndef CADP_CORE_NN_OPS_H_
 #define CADP_CORE_NN_OPS_H_
 

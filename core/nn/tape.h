@@ -125,7 +125,7 @@ class Tape {
     gemm_flops_ += 2.0 * static_cast<double>(m) * static_cast<double>(n) * static_cast<double>(k);
   }
 
-  // ---- For op implementations (core/nn/ops.cc) ----
+  // ---- For op implementations (core/nn/ops_*.cc) ----
   // Appends a node whose requires_grad is the OR of its inputs' (and grad_enabled()).
   Var<T> NewNode(typename Node<T>::BackwardFn backward, std::initializer_list<Var<T>> inputs);
   Var<T> NewNode(typename Node<T>::BackwardFn backward, const std::vector<Var<T>>& inputs);
