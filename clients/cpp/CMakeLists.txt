@@ -10,6 +10,12 @@ add_library(cadp_decentralized_policy decentralized_policy.cc)
 target_link_libraries(cadp_decentralized_policy PUBLIC cadp_client cadp_agents)
 cadp_warnings(cadp_decentralized_policy)
 
+# cadpctl's command table and parser (clients/cpp/cadpctl/).
+add_library(cadpctl_command cadpctl/command.cc)
+target_link_libraries(cadpctl_command PUBLIC cadp_client cadp_util absl::flags_marshalling
+                      absl::str_format absl::strings absl::time)
+cadp_warnings(cadpctl_command)
+
 add_executable(cadpctl cadpctl.cc)
 # cadpctl env-script runs the scripted baselines in-process, so the tool also links the simulator;
 # policy-q runs an exported policy file.
@@ -19,7 +25,7 @@ cadp_warnings(cadpctl)
 
 if(CADP_BUILD_TESTS)
   cadp_test(NAME cpp_client_test
-            SOURCES npz_test.cc
-            LIBS cadp_decentralized_policy
+            SOURCES npz_test.cc cadpctl/command_test.cc
+            LIBS cadp_decentralized_policy cadpctl_command
             LABELS client)
 endif()
