@@ -10,17 +10,18 @@ add_library(cadp_decentralized_policy decentralized_policy.cc)
 target_link_libraries(cadp_decentralized_policy PUBLIC cadp_client cadp_agents)
 cadp_warnings(cadp_decentralized_policy)
 
-# cadpctl's command table and parser (clients/cpp/cadpctl/).
+# cadpctl (clients/cpp/cadpctl/): its command table and parser, then one file per command group.
 add_library(cadpctl_command cadpctl/command.cc)
 target_link_libraries(cadpctl_command PUBLIC cadp_client cadp_util absl::flags_marshalling
                       absl::str_format absl::strings absl::time)
 cadp_warnings(cadpctl_command)
 
-add_executable(cadpctl cadpctl.cc)
+add_executable(cadpctl cadpctl/main.cc cadpctl/output.cc cadpctl/health.cc
+               cadpctl/environments.cc cadpctl/runs.cc cadpctl/policy.cc cadpctl/export.cc)
 # cadpctl env-script runs the scripted baselines in-process, so the tool also links the simulator;
 # policy-q runs an exported policy file.
-target_link_libraries(cadpctl PRIVATE cadp_client cadp_decentralized_policy cadp_envs absl::flags
-                      absl::flags_parse absl::flags_usage absl::str_format)
+target_link_libraries(cadpctl PRIVATE cadpctl_command cadp_client cadp_decentralized_policy
+                      cadp_envs absl::str_format)
 cadp_warnings(cadpctl)
 
 if(CADP_BUILD_TESTS)

@@ -1,0 +1,153 @@
+// cadpctl's environment commands: scenarios, env-spec, env-random (random valid play on a server
+// environment) and env-script (the scripted baselines, in-process).
+#include <cstdint>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "clients/cpp/cadpctl/commands.h"
+#include "clients/cpp/cadpctl/output.h"
+#include "core/envs/combat/scripted.h"
+#include "core/util/rng.h"
+
+namespace cadp::cadpctl {
+namespace {
+
+int Scenarios(Client& client, const Invocation& flags) {
+  auto scenarios = client.ListScenarios(flags.String("prefix"));
+  if (!scenarios.ok()) return Fail(scenarios.status());
+  for (const v1::Scenario& s : *scenarios) {
+    const v1::EnvironmentSpec& sp = s.spec();
+    std::cout << absl::StrFormat(
+        "%-28s agents=%-3d actions=%-3d obs=%-4d state=%-4d limit=%-4d %s\n", s.name(),
+        sp.n_agents(), sp.n_actions(), sp.obs_size(), sp.state_size(), sp.episode_limit(),
+        s.description());
+  }
+  return 0;
+}
+
+int EnvSpec(Client& client, const std::string& name, const Invocation& flags) {
+  auto s = client.GetScenario(name);
+  if (!s.ok()) return Fail(s.status());
+  if (flags.Bool("json")) {
+    std::cout << ToJson(*s);
+    return 0;
+  }
+  const v1::EnvironmentSpec& sp = s->spec();
+  std::cout << s->name() << ": " << s->description() << "\n"
+            << "  n_agents       " << sp.n_agents() << "\n"
+            << "  n_actions      " << sp.n_actions() << "\n"
+            << "  obs_shape      " << sp.obs_size() << "\n"
+            << "  state_shape    " << sp.state_size() << "\n"
+            << "  episode_limit  " << sp.episode_limit() << "\n"
+            << "  unit_dim       " << sp.unit_dim() << "\n"
+            << "  actions        " << absl::StrJoin(sp.action_names(), ", ") << "\n";
+  for (const v1::ScenarioOption& o : s->options()) {
+    std::cout << "  option " << o.name() << " (default " << o.default_value()
+              << "): " << o.description() << "\n";
+  }
+  return 0;
+}
+
+int EnvRandom(Client& client, const std::string& name, const Invocation& flags) {
+  const int episodes = flags.Int32("episodes");
+  const uint64_t seed = flags.Uint64("seed");
+  auto created = client.CreateEnvironments(name, 1, seed);
+  if (!created.ok()) return Fail(created.status());
+  Rng rng(seed);
+  double return_sum = 0;
+  int wins = 0;
+  int64_t steps = 0;
+  absl::Status status;
+  for (int e = 0; e < episodes && status.ok(); ++e) {
+    auto batch = client.ResetEnvironments(created->env_ids);
+    while (batch.ok()) {
+      std::vector<int32_t> actions(batch->n_agents);
+      for (int i = 0; i < batch->n_agents; ++i) {
+        std::vector<int32_t> choices;
+        for (int a = 0; a < batch->n_actions; ++a) {
+          if (batch->avail_actions[i * batch->n_actions + a]) choices.push_back(a);
+        }
+        actions[i] = choices[rng.UniformInt(choices.size())];
+      }
+      batch = client.StepEnvironments(created->env_ids, actions);
+      if (!batch.ok()) break;
+      return_sum += batch->rewards[0];
+      ++steps;
+      if (batch->done(0)) {
+        wins += batch->infos[0].battle_won() ? 1 : 0;
+        break;
+      }
+    }
+    if (!batch.ok()) status = batch.status();
+  }
+  client.CloseEnvironments(created->env_ids).IgnoreError();
+  if (!status.ok()) return Fail(status);
+  const double mean_return = episodes > 0 ? return_sum / episodes : 0.0;
+  const double win_rate = episodes > 0 ? static_cast<double>(wins) / episodes : 0.0;
+  if (flags.Bool("json")) {
+    std::cout << absl::StrFormat(
+        "{\"scenario\": \"%s\", \"episodes\": %d, \"mean_return\": %.6f, \"win_rate\": %.6f, "
+        "\"mean_length\": %.3f}\n",
+        name, episodes, mean_return, win_rate, episodes > 0 ? double(steps) / episodes : 0.0);
+  } else {
+    std::cout << absl::StrFormat("episodes=%d mean_return=%.4f win_rate=%.4f\n", episodes,
+                                 mean_return, win_rate);
+  }
+  return 0;
+}
+
+int EnvScript(const std::string& name, const std::string& policy, const Invocation& flags) {
+  const int episodes = flags.Int32("episodes");
+  auto r = combat::PlayScriptedEpisodes(name, EnvironmentOptions(), policy, episodes,
+                                        flags.Uint64("seed"));
+  if (!r.ok()) return Fail(r.status());
+  if (flags.Bool("json")) {
+    std::cout << absl::StrFormat(
+        "{\"scenario\": \"%s\", \"policy\": \"%s\", \"episodes\": %d, \"win_rate\": %.6f, "
+        "\"mean_return\": %.6f, \"mean_length\": %.3f}\n",
+        name, policy, r->episodes, r->win_rate, r->mean_return, r->mean_length);
+  } else {
+    std::cout << absl::StrFormat("episodes=%d win_rate=%.4f mean_return=%.4f mean_length=%.2f\n",
+                                 r->episodes, r->win_rate, r->mean_return, r->mean_length);
+  }
+  return 0;
+}
+
+}  // namespace
+
+CommandGroup EnvironmentCommands() {
+  const FlagSpec json = {"json", FlagType::kBool, "false", "", "print JSON"};
+  const FlagSpec seed = {"seed", FlagType::kUint64, "0", "S", "environment seed"};
+  const FlagSpec episodes = {"episodes", FlagType::kInt32, "10", "K", "episodes to play"};
+  return {
+      "Environments",
+      {
+          {"scenarios",
+           "",
+           "list the registered scenarios with their sizes",
+           {{"prefix", FlagType::kString, "", "P", "only names starting with this"}},
+           [](Invocation& in) { return Scenarios(in.client(), in); }},
+          {"env-spec",
+           "NAME",
+           "one scenario's spec",
+           {json},
+           [](Invocation& in) { return EnvSpec(in.client(), in.arg(0), in); }},
+          {"env-random",
+           "NAME",
+           "random valid play on the server: episodes, mean return, win rate",
+           {episodes, seed, json},
+           [](Invocation& in) { return EnvRandom(in.client(), in.arg(0), in); }},
+          {"env-script",
+           "NAME POLICY",
+           "a scripted baseline, in-process: win rate, mean return and length",
+           {episodes, seed, json},
+           [](Invocation& in) { return EnvScript(in.arg(0), in.arg(1), in); },
+           "  POLICY: random, focus-fire, stop, smac-heuristic or smac-heuristic-rest. In-process\n"
+           "  because the scripts read true unit positions, which the API does not expose.\n"},
+      }};
+}
+
+}  // namespace cadp::cadpctl
