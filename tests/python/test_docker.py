@@ -80,7 +80,7 @@ def test_the_context_leaves_out_build_outputs_and_tools():
                  "clients/python/cadp_client/_gen/health_pb2.py",
                  "core/nn/__pycache__/x.pyc", "core/nn/ops_test.cc"):
         assert not dockerignore_allows(path), path
-    assert dockerignore_allows("core/nn/ops.cc")
+    assert dockerignore_allows("core/nn/ops_attention.cc")
 
 
 def cmake_inputs(defines):
