@@ -58,6 +58,16 @@ absl::StatusOr<std::unique_ptr<BasicQLearner<T>>> BasicQLearner<T>::Create(
   std::unique_ptr<BasicQLearner> l(new BasicQLearner());
   l->agent_config_ = agent;
   l->mixer_config_ = mixer;
+  // The checkpoint entries keep the names of the Run's fixed window of before (old checkpoints
+  // restore their half-logged windows).
+  l->metrics_ = {{"td_loss", "window.td_loss"}};
+  if (agent.kind == AgentKind::kCadp) l->metrics_.push_back({"pruning_loss", "window.pruning_loss"});
+  l->metrics_.push_back({"grad_norm", "window.grad_norm"});
+  l->metrics_.push_back({"q_taken_mean", "window.q_taken"});
+  l->metrics_.push_back({"target_mean", "window.target"});
+  if (agent.kind == AgentKind::kCadp) {
+    l->metrics_.push_back({"self_confidence", "window.self_conf"});
+  }
   l->config_ = learner;
   l->pruning_ = pruning;
   l->spec_ = spec;
@@ -559,6 +569,15 @@ LearnerStats BasicQLearner<T>::Train(const EpisodeBatch& batch, double pruning_w
   stats.grad_norm = nn::ClipGradNorm(params_, config_.grad_norm_clip);
   optimizer_->Step();
   stats.train_steps = ++train_steps_;
+  const std::pair<const char*, double> values[] = {
+      {"td_loss", stats.td_loss},           {"pruning_loss", stats.pruning_loss},
+      {"grad_norm", stats.grad_norm},       {"q_taken_mean", stats.q_taken_mean},
+      {"target_mean", stats.target_mean},   {"self_confidence", stats.self_confidence}};
+  for (const LearnerMetric& m : metrics_) {
+    for (const auto& [key, value] : values) {
+      if (m.key == key) stats.metrics.push_back({m.key, value});
+    }
+  }
   return stats;
 }
 

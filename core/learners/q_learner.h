@@ -64,6 +64,14 @@
 
 namespace cadp {
 
+// One scalar a learner step reports, as the Run logs it: the metrics.jsonl key (the mean over the
+// learner steps of a log window) and the checkpoint entry of the window's running sum. The
+// learner declares its list (metrics()), so the Run writes whatever keys an algorithm has.
+struct LearnerMetric {
+  std::string key;           // "td_loss"
+  std::string window_entry;  // "window.td_loss"
+};
+
 // What one learner step reports (the metrics schema's names, design section 2).
 struct LearnerStats {
   double loss = 0;          // td_loss + pruning_weight * pruning_loss + the mixer's loss terms
@@ -77,6 +85,8 @@ struct LearnerStats {
   double target_mean = 0;        // sum mask y / sum mask
   double self_confidence = 0;    // mean c^k_ii over valid transitions, heads and agents (1 for RNN)
   int64_t train_steps = 0;       // learner steps so far, this one included
+  // The logged scalars by key, in the order of the learner's metrics() (Train fills it).
+  std::vector<std::pair<std::string, double>> metrics;
 };
 
 // T = float for training; double for gradient checks and the PyTorch oracle.
@@ -100,6 +110,10 @@ class BasicQLearner {
   // Q_tot of the batch's taken actions under the current (online) networks, [B*T] episode-major
   // (row b*T + t; padding included); IQL gives sum_i Q_i. No gradient; for tests and tools.
   std::vector<double> MixedQValues(const EpisodeBatch& batch);
+
+  // The scalars Train reports in LearnerStats::metrics: td_loss, pruning_loss (CADP agents),
+  // grad_norm, q_taken_mean, target_mean, self_confidence (CADP agents).
+  const std::vector<LearnerMetric>& metrics() const { return metrics_; }
 
   // target agent and target mixer := agent and mixer.
   void UpdateTargets();
@@ -152,6 +166,7 @@ class BasicQLearner {
   nn::ParameterList<T> params_;
   std::unique_ptr<nn::Optimizer<T>> optimizer_;
   int64_t train_steps_ = 0;
+  std::vector<LearnerMetric> metrics_;
 
   // Per-step buffers, reused (no allocation once warmed up for a batch shape).
   nn::Tape<T> tape_, target_tape_;

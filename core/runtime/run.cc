@@ -441,12 +441,10 @@ absl::Status Run::Iterate() {
     const double weight = cadp && phase == Phase::kPruning ? config_.pruning.alpha : 0.0;
     const LearnerStats stats = learner_->Train(*batch_, weight);
     ++window_.learner_steps;
-    window_.td_loss += stats.td_loss;
-    window_.pruning_loss += stats.pruning_loss;
-    window_.grad_norm += stats.grad_norm;
-    window_.q_taken += stats.q_taken_mean;
-    window_.target += stats.target_mean;
-    window_.self_conf += stats.self_confidence;
+    window_.learner_sums.resize(stats.metrics.size(), 0.0);
+    for (size_t k = 0; k < stats.metrics.size(); ++k) {
+      window_.learner_sums[k] += stats.metrics[k].second;
+    }
     PublishSnapshot();
   }
   if (episode - last_target_update_episode_ >= config_.learner.target_update_interval_episodes) {

@@ -210,7 +210,8 @@ class Run {
   struct Window {
     int episodes = 0, wins = 0, learner_steps = 0;
     double return_sum = 0, length_sum = 0;
-    double td_loss = 0, pruning_loss = 0, grad_norm = 0, q_taken = 0, target = 0, self_conf = 0;
+    // The learner's scalars summed over its steps, in the order of learner_->metrics().
+    std::vector<double> learner_sums;
     int64_t t_env_start = 0;
     absl::Time start;
     Json test;  // the evaluation fields, when one ran in this window

@@ -73,12 +73,11 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
   a.PutInt("window.t_env_start", window_.t_env_start);
   a.PutDouble("window.return_sum", window_.return_sum);
   a.PutDouble("window.length_sum", window_.length_sum);
-  a.PutDouble("window.td_loss", window_.td_loss);
-  a.PutDouble("window.pruning_loss", window_.pruning_loss);
-  a.PutDouble("window.grad_norm", window_.grad_norm);
-  a.PutDouble("window.q_taken", window_.q_taken);
-  a.PutDouble("window.target", window_.target);
-  a.PutDouble("window.self_conf", window_.self_conf);
+  const std::vector<LearnerMetric>& metrics = learner_->metrics();
+  for (size_t k = 0; k < metrics.size(); ++k) {
+    a.PutDouble(metrics[k].window_entry,
+                k < window_.learner_sums.size() ? window_.learner_sums[k] : 0.0);
+  }
   // An evaluation that ran since the last log point goes into the next record; without it a run
   // restored from a checkpoint written in between would log that record without its test fields.
   // Named "window.test.<NN>.<key>": the archive sorts its names, and the index keeps the
@@ -160,12 +159,11 @@ absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
   ASSIGN_OR_RETURN(window_.t_env_start, a.GetInt("window.t_env_start"));
   ASSIGN_OR_RETURN(window_.return_sum, a.GetDouble("window.return_sum"));
   ASSIGN_OR_RETURN(window_.length_sum, a.GetDouble("window.length_sum"));
-  ASSIGN_OR_RETURN(window_.td_loss, a.GetDouble("window.td_loss"));
-  ASSIGN_OR_RETURN(window_.pruning_loss, a.GetDouble("window.pruning_loss"));
-  ASSIGN_OR_RETURN(window_.grad_norm, a.GetDouble("window.grad_norm"));
-  ASSIGN_OR_RETURN(window_.q_taken, a.GetDouble("window.q_taken"));
-  ASSIGN_OR_RETURN(window_.target, a.GetDouble("window.target"));
-  ASSIGN_OR_RETURN(window_.self_conf, a.GetDouble("window.self_conf"));
+  const std::vector<LearnerMetric>& metrics = learner_->metrics();
+  window_.learner_sums.assign(metrics.size(), 0.0);
+  for (size_t k = 0; k < metrics.size(); ++k) {
+    ASSIGN_OR_RETURN(window_.learner_sums[k], a.GetDouble(metrics[k].window_entry));
+  }
   for (const auto& [name, entry] : a.entries()) {
     if (!absl::StartsWith(name, kWindowTestPrefix)) continue;
     if (!window_.test.is_object()) window_.test = Json::Object();

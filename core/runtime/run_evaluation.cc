@@ -108,12 +108,10 @@ absl::Status Run::EvaluateAndLog(bool evaluate, bool force_log) {
   }
   if (window_.learner_steps > 0) {
     const double n = window_.learner_steps;
-    record.Set("td_loss", window_.td_loss / n);
-    if (IsCadp(config_)) record.Set("pruning_loss", window_.pruning_loss / n);
-    record.Set("grad_norm", window_.grad_norm / n);
-    record.Set("q_taken_mean", window_.q_taken / n);
-    record.Set("target_mean", window_.target / n);
-    if (IsCadp(config_)) record.Set("self_confidence", window_.self_conf / n);
+    const std::vector<LearnerMetric>& metrics = learner_->metrics();
+    for (size_t k = 0; k < metrics.size() && k < window_.learner_sums.size(); ++k) {
+      record.Set(metrics[k].key, window_.learner_sums[k] / n);
+    }
   }
   record.Set("env_steps_per_s", (t_env - window_.t_env_start) / seconds);
   record.Set("learner_steps_per_s", window_.learner_steps / seconds);
