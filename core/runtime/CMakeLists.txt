@@ -24,6 +24,7 @@ if(CADP_BUILD_TESTS)
             LIBS cadp_runtime
             LABELS runtime)
   cadp_test(NAME run_test SOURCES run_test.cc LIBS cadp_runtime LABELS runtime)
+  cadp_test(NAME extension_test SOURCES extension_test.cc LIBS cadp_runtime LABELS runtime)
 endif()
 
 if(CADP_BUILD_TESTS)
