@@ -4,6 +4,11 @@ target_sources(cadp_envs PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/units.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/scenarios.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/combat_env.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/combat_observations.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/combat_options.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/combat_pathing.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/combat_rules.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/combat_spawn.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/scripted.cc
 )
 target_link_libraries(cadp_envs PUBLIC absl::status absl::statusor absl::strings)
