@@ -3,6 +3,7 @@ add_library(cadp_server_lib
   convert.cc
   environment_pool.cc
   environment_service.cc
+  executor.cc
   policy_service.cc
   run_manager.cc
   server.cc
@@ -17,7 +18,7 @@ target_link_libraries(cadp-server PRIVATE cadp_server_lib absl::flags absl::flag
 cadp_warnings(cadp-server)
 
 if(CADP_BUILD_TESTS)
-  cadp_test(NAME server_test SOURCES environment_pool_test.cc
+  cadp_test(NAME server_test SOURCES environment_pool_test.cc executor_test.cc
             LIBS cadp_server_lib
             LABELS server)
 endif()

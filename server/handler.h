@@ -6,11 +6,11 @@
 
 #include <atomic>
 #include <new>
-#include <thread>
 #include <utility>
 
 #include "grpcpp/server_context.h"
 #include "grpcpp/support/server_callback.h"
+#include "server/executor.h"
 #include "server/grpc_status.h"
 
 namespace cadp {
@@ -37,20 +37,24 @@ grpc::ServerUnaryReactor* Handle(grpc::CallbackServerContext* ctx,
   return reactor;
 }
 
-// Runs `body` on a thread of its own and finishes from there: for calls that wait (on a run's
-// worker, or for test episodes), so they never block gRPC's callback threads. The request and
-// response stay valid until Finish.
+// Runs `body` on one of `executor`'s workers and finishes from there: for calls that wait (on a
+// run's worker, or for test episodes), so they never block gRPC's callback threads. A call that
+// finds the executor full is finished at once with RESOURCE_EXHAUSTED, one still queued at
+// shutdown with UNAVAILABLE. The request and response stay valid until Finish.
 template <typename Body>
 grpc::ServerUnaryReactor* HandleAsync(grpc::CallbackServerContext* ctx,
-                                      const std::atomic<bool>* draining, Body body) {
+                                      const std::atomic<bool>* draining, Executor* executor,
+                                      Body body) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
   if (draining->load()) {
     reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
     return reactor;
   }
-  std::thread([reactor, body = std::move(body)]() mutable {
-    reactor->Finish(RunBody(body));
-  }).detach();
+  const absl::Status queued =
+      executor->Submit([reactor, body = std::move(body)](const absl::Status& admitted) mutable {
+        reactor->Finish(admitted.ok() ? RunBody(body) : ToGrpcStatus(admitted));
+      });
+  if (!queued.ok()) reactor->Finish(ToGrpcStatus(queued));
   return reactor;
 }
 

@@ -37,6 +37,12 @@ ABSL_FLAG(int64_t, max_run_memory_mb, 0,
 ABSL_FLAG(int, max_sessions, 10000,
           "Most PolicyService sessions open at once (RESOURCE_EXHAUSTED beyond).");
 ABSL_FLAG(double, session_ttl_s, 600, "Seconds after which an idle PolicyService session expires.");
+ABSL_FLAG(int, rpc_threads, 8,
+          "Worker threads for the calls that wait (StartRun, PauseRun, StopRun, Evaluate, "
+          "SaveCheckpoint, ...); the server's thread count does not grow with such calls.");
+ABSL_FLAG(int, rpc_queue, 64,
+          "Most of those calls waiting for a worker; one beyond all workers and this queue is "
+          "RESOURCE_EXHAUSTED at once.");
 ABSL_FLAG(
     double, shutdown_grace_s, 5.0,
     "Seconds calls in flight may take to finish after SIGTERM (keep under docker stop's 10).");
@@ -73,6 +79,8 @@ int main(int argc, char** argv) {
   options.max_run_memory_mb = absl::GetFlag(FLAGS_max_run_memory_mb);
   options.session_ttl = absl::Seconds(absl::GetFlag(FLAGS_session_ttl_s));
   options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
+  options.rpc_threads = absl::GetFlag(FLAGS_rpc_threads);
+  options.rpc_queue = absl::GetFlag(FLAGS_rpc_queue);
   auto server = cadp::CadpServer::Start(options);
   if (!server.ok()) {
     std::cerr << "cadp-server: " << server.status().message() << "\n";

@@ -17,11 +17,11 @@
 namespace cadp {
 
 struct CadpServer::Services {
-  Services(EnvironmentPool* pool, RunManager* runs, const std::atomic<bool>* draining,
-           absl::Duration session_ttl, int max_sessions)
+  Services(EnvironmentPool* pool, RunManager* runs, Executor* executor,
+           const std::atomic<bool>* draining, absl::Duration session_ttl, int max_sessions)
       : environment(pool, draining),
         policy(runs, pool, draining, session_ttl, max_sessions),
-        training(runs, draining) {}
+        training(runs, draining, executor) {}
   EnvironmentServiceImpl environment;
   PolicyServiceImpl policy;
   TrainingServiceImpl training;
@@ -34,6 +34,10 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   if (options.max_message_bytes < 1024) {
     return absl::InvalidArgumentError("--max_message_bytes must be at least 1024");
   }
+  if (options.rpc_threads < 1) {
+    return absl::InvalidArgumentError("--rpc_threads must be at least 1");
+  }
+  if (options.rpc_queue < 0) return absl::InvalidArgumentError("--rpc_queue must not be negative");
   const size_t colon = options.address.rfind(':');
   int requested_port = -1;
   if (colon == std::string::npos ||
@@ -63,9 +67,10 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   if (options.max_sessions < 1) {
     return absl::InvalidArgumentError("--max_sessions must be at least 1");
   }
+  server->executor_ = std::make_unique<Executor>(options.rpc_threads, options.rpc_queue);
   server->services_ =
-      std::make_unique<Services>(server->pool_.get(), server->runs_.get(), &server->draining_,
-                                 options.session_ttl, options.max_sessions);
+      std::make_unique<Services>(server->pool_.get(), server->runs_.get(), server->executor_.get(),
+                                 &server->draining_, options.session_ttl, options.max_sessions);
 
   // Touch the compiled-in health descriptors: that links them into the binary, so reflection can
   // describe grpc.health.v1.Health (the default health service alone cannot; grpc#36665).
@@ -100,6 +105,8 @@ void CadpServer::Shutdown() {
   CADP_LOG(INFO) << "draining: health NOT_SERVING, new calls UNAVAILABLE, grace "
                  << absl::FormatDuration(options_.shutdown_grace);
   server_->GetHealthCheckService()->SetServingStatus(false);
+  // Before PauseAll: a queued StartRun or ResumeRun must not start a run after it.
+  executor_->Shutdown();
   runs_->PauseAll();  // each running run writes a checkpoint and is marked paused
   server_->Shutdown(absl::ToChronoTime(absl::Now() + options_.shutdown_grace));
 }

@@ -5,6 +5,8 @@
 // TrainingService,
 // the gRPC health service (SERVING once started, NOT_SERVING while draining) and server reflection
 // (v1alpha, what Debian's gRPC 1.51 serves; buf curl falls back to it).
+// Unary calls that block (on a run's worker, for test episodes) run on a fixed Executor of
+// `rpc_threads` workers with `rpc_queue` places to wait; server streams are reactors outside it.
 // Shutdown() may be called from any thread except a gRPC handler or a signal handler (main.cc
 // calls it from a signal-watcher thread); it drains for at most the grace period.
 //
@@ -22,6 +24,7 @@
 #include "absl/time/time.h"
 #include "grpcpp/server.h"
 #include "server/environment_pool.h"
+#include "server/executor.h"
 #include "server/run_manager.h"
 
 namespace cadp {
@@ -43,6 +46,10 @@ struct ServerOptions {
   absl::Duration session_ttl = absl::Minutes(10);
   // Most PolicyService sessions open at once.
   int max_sessions = 10000;
+  // Worker threads for the unary calls that block (Executor), and how many such calls may wait
+  // for one; a call beyond both is RESOURCE_EXHAUSTED.
+  int rpc_threads = 8;
+  int rpc_queue = 64;
 };
 
 class CadpServer {
@@ -58,8 +65,9 @@ class CadpServer {
   // The bound address with the actual port.
   const std::string& address() const { return address_; }
 
-  // Health NOT_SERVING, new calls UNAVAILABLE, every running run checkpointed and paused, then
-  // gRPC shutdown with the grace deadline. Idempotent.
+  // Health NOT_SERVING, new calls UNAVAILABLE, blocking calls still queued answered UNAVAILABLE
+  // and the running ones finished, every running run checkpointed and paused, then gRPC shutdown
+  // with the grace deadline. Idempotent.
   void Shutdown();
   // Blocks until the server has shut down.
   void Wait();
@@ -73,6 +81,8 @@ class CadpServer {
   std::atomic<bool> draining_{false};
   std::unique_ptr<EnvironmentPool> pool_;
   std::unique_ptr<RunManager> runs_;
+  // Before services_: the services' calls run on it, so it is destroyed (joined) after them.
+  std::unique_ptr<Executor> executor_;
   std::unique_ptr<Services> services_;
   std::unique_ptr<grpc::Server> server_;
 };

@@ -221,7 +221,7 @@ grpc::ServerUnaryReactor* TrainingServiceImpl::ListPresets(grpc::CallbackServerC
 grpc::ServerUnaryReactor* TrainingServiceImpl::CreateRun(grpc::CallbackServerContext* ctx,
                                                          const v1::CreateRunRequest* request,
                                                          v1::CreateRunResponse* response) {
-  return HandleAsync(ctx, draining_, [=, this]() -> absl::Status {
+  return HandleAsync(ctx, draining_, executor_, [=, this]() -> absl::Status {
     Json partial;
     RETURN_IF_ERROR(RunConfigFromProto(request->config(), &partial));
     std::map<std::string, std::string> overrides(request->overrides().begin(),
@@ -257,7 +257,7 @@ grpc::ServerUnaryReactor* TrainingServiceImpl::ListRuns(grpc::CallbackServerCont
   grpc::ServerUnaryReactor* TrainingServiceImpl::Method(grpc::CallbackServerContext* ctx,   \
                                                         const v1::Method##Request* request, \
                                                         v1::Method##Response* response) {   \
-    return HandleAsync(ctx, draining_, [=, this]() -> absl::Status {                        \
+    return HandleAsync(ctx, draining_, executor_, [=, this]() -> absl::Status {             \
       ASSIGN_OR_RETURN(auto run, runs_->Get(request->run_id()));                            \
       RETURN_IF_ERROR(action);                                                              \
       RunToProto(*run, response->mutable_run());                                            \
@@ -286,7 +286,7 @@ grpc::ServerUnaryReactor* TrainingServiceImpl::SetPhase(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* TrainingServiceImpl::Evaluate(grpc::CallbackServerContext* ctx,
                                                         const v1::EvaluateRequest* request,
                                                         v1::EvaluateResponse* response) {
-  return HandleAsync(ctx, draining_, [=, this]() -> absl::Status {
+  return HandleAsync(ctx, draining_, executor_, [=, this]() -> absl::Status {
     ASSIGN_OR_RETURN(auto run, runs_->Get(request->run_id()));
     std::vector<ExecutionMode> modes;
     for (int m : request->modes()) {
@@ -344,7 +344,7 @@ grpc::ServerUnaryReactor* TrainingServiceImpl::GetMetrics(grpc::CallbackServerCo
 grpc::ServerUnaryReactor* TrainingServiceImpl::SaveCheckpoint(
     grpc::CallbackServerContext* ctx, const v1::SaveCheckpointRequest* request,
     v1::SaveCheckpointResponse* response) {
-  return HandleAsync(ctx, draining_, [=, this]() -> absl::Status {
+  return HandleAsync(ctx, draining_, executor_, [=, this]() -> absl::Status {
     ASSIGN_OR_RETURN(auto run, runs_->Get(request->run_id()));
     ASSIGN_OR_RETURN(int64_t t_env, run->SaveCheckpoint());
     response->mutable_checkpoint()->set_t_env(t_env);
@@ -357,7 +357,7 @@ grpc::ServerUnaryReactor* TrainingServiceImpl::SaveCheckpoint(
 grpc::ServerUnaryReactor* TrainingServiceImpl::DeleteRun(grpc::CallbackServerContext* ctx,
                                                          const v1::DeleteRunRequest* request,
                                                          v1::DeleteRunResponse*) {
-  return HandleAsync(ctx, draining_,
+  return HandleAsync(ctx, draining_, executor_,
                      [=, this]() -> absl::Status { return runs_->Delete(request->run_id()); });
 }
 

@@ -1,8 +1,10 @@
 // TrainingServiceImpl: cadp.v1.TrainingService on a RunManager (gRPC callback API).
 //
-// Short calls finish inline; calls that wait for a run's worker (pause, stop, checkpoint,
-// evaluate, delete) run on their own thread and finish from there, so gRPC's callback threads
-// never block. WatchRun streams a run's events from a per-stream thread, one write in flight.
+// Short calls finish inline; calls that wait for a run's worker (create, start, pause, resume,
+// stop, restore, checkpoint, evaluate, delete) run on the server's Executor and finish from there,
+// so gRPC's callback threads never block (RESOURCE_EXHAUSTED when the executor is full).
+// WatchRun streams a run's events from a per-stream thread, one write in flight: a stream lives
+// as long as its run, so it never takes one of the executor's workers.
 // Thread-safety: safe for concurrent use.
 #ifndef CADP_SERVER_TRAINING_SERVICE_H_
 #define CADP_SERVER_TRAINING_SERVICE_H_
@@ -10,6 +12,7 @@
 #include <atomic>
 
 #include "cadp/v1/training.grpc.pb.h"
+#include "server/executor.h"
 #include "server/run_manager.h"
 
 namespace cadp {
@@ -20,8 +23,9 @@ void RunToProto(const Run& run, v1::Run* out);
 
 class TrainingServiceImpl final : public v1::TrainingService::CallbackService {
  public:
-  TrainingServiceImpl(RunManager* runs, const std::atomic<bool>* draining)
-      : runs_(runs), draining_(draining) {}
+  // `executor` runs the blocking calls; it must outlive the service.
+  TrainingServiceImpl(RunManager* runs, const std::atomic<bool>* draining, Executor* executor)
+      : runs_(runs), draining_(draining), executor_(executor) {}
 
 #define CADP_TRAINING_UNARY(Method)                                                              \
   grpc::ServerUnaryReactor* Method(grpc::CallbackServerContext* ctx, const v1::Method##Request*, \
@@ -47,6 +51,7 @@ class TrainingServiceImpl final : public v1::TrainingService::CallbackService {
  private:
   RunManager* runs_;
   const std::atomic<bool>* draining_;
+  Executor* executor_;
 };
 
 }  // namespace cadp
