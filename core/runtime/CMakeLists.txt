@@ -1,6 +1,7 @@
 # The training runtime: replay buffer, episode runner, epsilon schedule, evaluation, the Run and
 # its checkpoints and metrics, presets, and the local trainer cadp-train.
 add_library(cadp_runtime
+  acting_sessions.cc
   episode_runner.cc
   presets.cc
   replay_buffer.cc
@@ -21,6 +22,7 @@ cadp_warnings(cadp-train)
 if(CADP_BUILD_TESTS)
   cadp_test(NAME runtime_test
             SOURCES run_config_test.cc replay_buffer_test.cc episode_runner_test.cc
+                    acting_sessions_test.cc
             LIBS cadp_runtime
             LABELS runtime)
   cadp_test(NAME run_test SOURCES run_test.cc LIBS cadp_runtime LABELS runtime)
