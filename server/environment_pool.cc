@@ -123,6 +123,38 @@ absl::StatusOr<EnvironmentPool::Created> EnvironmentPool::Create(
   return created;
 }
 
+absl::StatusOr<EnvironmentObservations> EnvironmentPool::Observe(
+    absl::Span<const std::string> env_ids) const {
+  ASSIGN_OR_RETURN(auto handles, Find(env_ids));
+  EnvironmentObservations out;
+  for (size_t e = 0; e < handles.size(); ++e) {
+    EnvironmentHandle& env = *handles[e];
+    absl::MutexLock lock(&env.mu);
+    const EnvironmentSpec& s = env.env->spec();
+    if (e == 0) {
+      out.scenario = env.scenario;
+      out.spec = s;
+      out.observations.resize(handles.size() * s.n_agents * s.obs_size);
+      out.avail_actions.resize(handles.size() * s.n_agents * s.n_actions);
+    } else if (s.n_agents != out.spec.n_agents || s.obs_size != out.spec.obs_size ||
+               s.n_actions != out.spec.n_actions) {
+      return absl::InvalidArgumentError(absl::StrCat("environment ", env.env_id, " (", env.scenario,
+                                                     ") has other sizes than ", env_ids[0], " (",
+                                                     out.scenario, ")"));
+    }
+    if (env.env->needs_reset()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "environment ", env.env_id, " must be reset (ResetEnvironments) before acting"));
+    }
+    const size_t obs = static_cast<size_t>(s.n_agents) * s.obs_size;
+    const size_t avail = static_cast<size_t>(s.n_agents) * s.n_actions;
+    env.env->WriteObservations(absl::MakeSpan(out.observations).subspan(e * obs, obs));
+    env.env->WriteAvailActions(absl::MakeSpan(out.avail_actions).subspan(e * avail, avail));
+    out.resets.push_back(env.resets);
+  }
+  return out;
+}
+
 absl::StatusOr<std::vector<std::shared_ptr<EnvironmentHandle>>> EnvironmentPool::Find(
     absl::Span<const std::string> env_ids) const {
   if (env_ids.empty()) return absl::InvalidArgumentError("env_ids is empty");

@@ -46,6 +46,15 @@ struct EnvironmentBatchData {
   std::vector<StepResult> results;     // [B]; zero rewards and default info after a reset
 };
 
+// What agents see in B environments now, for acting in them (PolicyService.Act).
+struct EnvironmentObservations {
+  std::string scenario;                // the first environment's
+  EnvironmentSpec spec;                // shared by all environments of the batch
+  std::vector<float> observations;     // [B, N, obs_size]
+  std::vector<uint8_t> avail_actions;  // [B, N, n_actions]
+  std::vector<uint64_t> resets;        // [B]: each one's EnvironmentHandle::resets
+};
+
 // One server-owned environment. Fields other than `mu`-guarded ones are fixed at creation.
 struct EnvironmentHandle {
   std::string env_id;
@@ -103,6 +112,11 @@ class EnvironmentPool {
   // NOT_FOUND and INVALID_ARGUMENT for a wrong total number of actions or mixed scenarios.
   absl::StatusOr<EnvironmentBatchData> Step(absl::Span<const std::string> env_ids,
                                             absl::Span<const int32_t> actions);
+
+  // The observations and masks of `env_ids` without stepping them. FAILED_PRECONDITION for an
+  // environment that must be reset first, INVALID_ARGUMENT for environments of different sizes,
+  // errors of Find.
+  absl::StatusOr<EnvironmentObservations> Observe(absl::Span<const std::string> env_ids) const;
 
   // The handles of `env_ids`, in the order given. NOT_FOUND for an unknown id, INVALID_ARGUMENT
   // for an empty list or a duplicate id.

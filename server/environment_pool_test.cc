@@ -61,6 +61,32 @@ TEST(EnvironmentPoolTest, ErrorsAndAtomicity) {
   EXPECT_EQ(pool.Frames(ids[0])->first.size(), 0u);  // matrix games have no units
 }
 
+TEST(EnvironmentPoolTest, ObserveReadsWithoutSteppingAndCountsResets) {
+  EnvironmentPool pool(4);
+  auto created = pool.Create("matrix/penalty", 2, 1, {}, false);
+  ASSERT_TRUE(created.ok());
+  const auto& ids = created->env_ids;
+  EXPECT_EQ(pool.Observe(ids).status().code(), absl::StatusCode::kFailedPrecondition);
+  auto reset = pool.Reset(ids, {});
+  ASSERT_TRUE(reset.ok());
+  auto seen = pool.Observe(ids);
+  ASSERT_TRUE(seen.ok()) << seen.status();
+  EXPECT_EQ(seen->scenario, "matrix/penalty");
+  EXPECT_EQ(seen->observations, reset->observations);
+  EXPECT_EQ(seen->avail_actions, reset->avail_actions);
+  EXPECT_EQ(seen->resets, (std::vector<uint64_t>{1, 1}));
+  EXPECT_EQ((*pool.List({ids[0]}))[0].episode_step, 0);
+  ASSERT_TRUE(pool.Reset({ids[1]}, {}).ok());
+  EXPECT_EQ(pool.Observe(ids)->resets, (std::vector<uint64_t>{1, 2}));
+  // Other sizes in one batch: refused.
+  auto other = pool.Create("combat/3m", 1, 1, {}, false);
+  ASSERT_TRUE(other.ok());
+  ASSERT_TRUE(pool.Reset(other->env_ids, {}).ok());
+  EXPECT_EQ(pool.Observe({ids[0], other->env_ids[0]}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(pool.Observe({"env-999"}).status().code(), absl::StatusCode::kNotFound);
+}
+
 TEST(EnvironmentPoolTest, ConcurrentBatchesOnOverlappingEnvironments) {
   EnvironmentPool pool(4);
   auto created = pool.Create("matrix/climbing", 3, 1, {}, false);
