@@ -87,20 +87,22 @@ using MixerFactory = std::function<std::unique_ptr<Mixer<T>>(const MixerParams&,
                                                              const EnvironmentSpec&, Rng*)>;
 
 struct MixerType {
-  std::string name;  // the RunConfig's mixer.name
-  std::string description;
-  std::vector<MixerFieldSpec> fields;
+  // Every member has a default, so a registration names only what it has (no
+  // -Wmissing-field-initializers for the rest).
+  std::string name = {};  // the RunConfig's mixer.name
+  std::string description = {};
+  std::vector<MixerFieldSpec> fields = {};
   // Checks beyond the fields' own ranges, against the environment (INVALID_ARGUMENT naming the
   // field as mixer.<name>.<field>); may be empty.
-  std::function<absl::Status(const MixerParams&, const EnvironmentSpec&)> validate;
+  std::function<absl::Status(const MixerParams&, const EnvironmentSpec&)> validate = {};
   // Both null for "none" (IQL: no mixer, per-agent TD losses).
-  MixerFactory<float> make_float;
-  MixerFactory<double> make_double;
+  MixerFactory<float> make_float = {};
+  MixerFactory<double> make_double = {};
   // For EstimateRunMemory, without building the mixer (the estimate guards against sizes too
   // large to build): its parameter count (registry_test checks it against the built mixer's) and
   // the floats of activations per (episode, time step) row of one forward. Empty means 0.
-  std::function<double(const MixerParams&, const EnvironmentSpec&)> parameter_count;
-  std::function<double(const MixerParams&, const EnvironmentSpec&)> activations_per_row;
+  std::function<double(const MixerParams&, const EnvironmentSpec&)> parameter_count = {};
+  std::function<double(const MixerParams&, const EnvironmentSpec&)> activations_per_row = {};
 };
 
 // Adds a type; CHECK-fails on a duplicate name. Returns true (for static registration).
