@@ -11,6 +11,8 @@ void ToProto(const EnvironmentSpec& spec, v1::EnvironmentSpec* out) {
   out->set_state_size(spec.state_size);
   out->set_episode_limit(spec.episode_limit);
   out->set_unit_dim(spec.unit_dim);
+  out->mutable_step_info_keys()->Assign(spec.step_info_keys.begin(), spec.step_info_keys.end());
+  out->set_win_key(spec.win_key);
   out->mutable_obs_feature_names()->Assign(spec.obs_feature_names.begin(),
                                            spec.obs_feature_names.end());
   out->mutable_state_feature_names()->Assign(spec.state_feature_names.begin(),
@@ -52,9 +54,14 @@ void ToProto(const EnvironmentBatchData& batch, v1::TensorEncoding encoding,
     out->add_terminated(r.terminated);
     out->add_truncated(r.truncated);
     v1::StepInfo* info = out->add_infos();
-    info->set_battle_won(r.info.battle_won);
-    info->set_dead_allies(r.info.dead_allies);
-    info->set_dead_enemies(r.info.dead_enemies);
+    // Every key of the family (0 after a reset, which reports none), and SMAC's three in their
+    // own fields as well, where the family has them.
+    for (const std::string& key : s.step_info_keys) {
+      (*info->mutable_values())[key] = r.info.Value(s, key);
+    }
+    info->set_battle_won(r.info.Value(s, "battle_won") != 0);
+    info->set_dead_allies(static_cast<int32_t>(r.info.Value(s, "dead_allies")));
+    info->set_dead_enemies(static_cast<int32_t>(r.info.Value(s, "dead_enemies")));
     info->set_episode_limit(r.info.episode_limit);
     info->set_episode_step(r.info.episode_step);
   }

@@ -229,7 +229,7 @@ absl::StatusOr<EnvironmentBatchData> EnvironmentPool::Step(absl::Span<const std:
     h.episode_return += r.reward;
     if (r.terminated || r.truncated) {
       h.counters.episodes++;
-      h.counters.wins += r.info.battle_won ? 1 : 0;
+      h.counters.wins += r.info.Won(h.env->spec()) ? 1 : 0;
       h.counters.return_sum += h.episode_return;
     }
     RecordFrame(h);

@@ -31,7 +31,7 @@ namespace cadp {
 // Counters of one environment since creation.
 struct EnvironmentCounters {
   int64_t episodes = 0;  // finished episodes
-  int64_t wins = 0;      // finished with battle_won
+  int64_t wins = 0;      // finished won (the spec's win_key: SMAC's battle_won)
   double return_sum = 0;
   int64_t steps = 0;
 };

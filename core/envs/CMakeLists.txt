@@ -3,7 +3,7 @@ add_library(cadp_envs
   registry.cc
   matrix/matrix_games.cc
 )
-target_link_libraries(cadp_envs PUBLIC cadp_util absl::span absl::flat_hash_map)
+target_link_libraries(cadp_envs PUBLIC cadp_util absl::span absl::flat_hash_map absl::inlined_vector)
 cadp_warnings(cadp_envs)
 add_subdirectory(combat)
 

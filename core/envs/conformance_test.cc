@@ -1,6 +1,7 @@
 // The conformance harness: every registered scenario must pass these checks (spec consistency,
 // reset/step shapes, availability rules, SMAC's time-limit semantics, determinism for a seed,
 // random valid play to the end, and rejection of bad actions without changing the environment).
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -104,9 +105,14 @@ TEST_P(ConformanceTest, RandomPlayEndsWithinTheLimitWithValidShapes) {
       ASSERT_LE(steps, s.episode_limit);
       ASSERT_TRUE(std::isfinite(r->reward));
       EXPECT_EQ(r->info.episode_step, steps);
-      EXPECT_GE(r->info.dead_allies, 0);
-      EXPECT_LE(r->info.dead_allies, s.n_agents);
-      EXPECT_GE(r->info.dead_enemies, 0);
+      ASSERT_EQ(r->info.values.size(), s.step_info_keys.size());
+      EXPECT_GE(r->info.Value(s, "dead_allies"), 0);
+      EXPECT_LE(r->info.Value(s, "dead_allies"), s.n_agents);
+      EXPECT_GE(r->info.Value(s, "dead_enemies"), 0);
+      if (!s.win_key.empty()) {
+        EXPECT_NE(std::find(s.step_info_keys.begin(), s.step_info_keys.end(), s.win_key),
+                  s.step_info_keys.end());
+      }
       CheckStep(*env);
       // Time-limit semantics (default options: continuing_episode off, so SMAC never sets
       // info.episode_limit).
@@ -114,7 +120,7 @@ TEST_P(ConformanceTest, RandomPlayEndsWithinTheLimitWithValidShapes) {
       if (r->truncated) {
         EXPECT_EQ(steps, s.episode_limit);
         EXPECT_TRUE(r->terminated);
-        EXPECT_FALSE(r->info.battle_won);
+        EXPECT_FALSE(r->info.Won(s));
       }
       done = r->terminated || r->truncated;
     }

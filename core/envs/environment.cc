@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "core/util/logging.h"
 
 namespace cadp {
 
@@ -44,6 +45,8 @@ absl::Status Environment::CheckActions(absl::Span<const int32_t> actions) const 
 absl::StatusOr<StepResult> Environment::Step(absl::Span<const int32_t> actions) {
   if (absl::Status st = CheckActions(actions); !st.ok()) return st;
   StepResult result = DoStep(actions);
+  CADP_CHECK(result.info.values.size() == spec().step_info_keys.size())
+      << "a step must report one info value per spec().step_info_keys";
   ++episode_step_;
   result.info.episode_step = episode_step_;
   if (!result.terminated && episode_step_ >= spec().episode_limit) {
@@ -56,6 +59,13 @@ absl::StatusOr<StepResult> Environment::Step(absl::Span<const int32_t> actions) 
   }
   if (result.terminated || result.truncated) needs_reset_ = true;
   return result;
+}
+
+double StepInfo::Value(const EnvironmentSpec& spec, absl::string_view key, double fallback) const {
+  for (size_t k = 0; k < spec.step_info_keys.size() && k < values.size(); ++k) {
+    if (spec.step_info_keys[k] == key) return values[k];
+  }
+  return fallback;
 }
 
 std::vector<float> Environment::Observations() const {

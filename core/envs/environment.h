@@ -30,20 +30,30 @@
 #include <string>
 #include <vector>
 
+#include "absl/container/inlined_vector.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "core/envs/spec.h"
 #include "core/util/rng.h"
 
 namespace cadp {
 
-// Per-step information, SMAC's info dict with fixed fields.
+// Per-step information, SMAC's info dict: the family's own values, named by its
+// spec().step_info_keys, and what every environment reports.
 struct StepInfo {
-  bool battle_won = false;
-  int dead_allies = 0;
-  int dead_enemies = 0;
+  // One per spec().step_info_keys, in that order; held inline (a family reports a few), so a
+  // step allocates nothing.
+  absl::InlinedVector<double, 8> values;
   bool episode_limit = false;  // hit the time limit with continuing_episode (SMAC's info)
   int episode_step = 0;        // steps taken in this episode, including this one
+
+  // The value named `key`, or `fallback` when the family has no such key.
+  double Value(const EnvironmentSpec& spec, absl::string_view key, double fallback = 0) const;
+  // Whether this step won the episode (spec.win_key's value is nonzero).
+  bool Won(const EnvironmentSpec& spec) const {
+    return !spec.win_key.empty() && Value(spec, spec.win_key) != 0;
+  }
 };
 
 struct StepResult {

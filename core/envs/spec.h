@@ -21,6 +21,12 @@ struct EnvironmentSpec {
   std::vector<std::string> obs_feature_names;    // obs_size entries
   std::vector<std::string> state_feature_names;  // state_size entries
   std::vector<std::string> action_names;         // n_actions entries
+  // The names of the per-step info values the family reports (StepInfo::values, in this order):
+  // SMAC's battle_won, dead_allies, dead_enemies for combat; none for the matrix games.
+  std::vector<std::string> step_info_keys;
+  // The step_info key whose nonzero value on an episode's last step means the episode was won
+  // (SMAC's battle_won): the win rates of training and evaluation. Empty: never won.
+  std::string win_key;
 };
 
 }  // namespace cadp

@@ -101,9 +101,8 @@ absl::StatusOr<std::vector<EpisodeSummary>> EpisodeRunner::Run(const Policy& pol
         }
       }
       if (done) {
-        summary.battle_won = step->info.battle_won;
-        summary.dead_allies = step->info.dead_allies;
-        summary.dead_enemies = step->info.dead_enemies;
+        summary.battle_won = step->info.Won(env.spec());
+        summary.final_info = step->info.values;
         running[e] = false;
         --remaining;
       }

@@ -31,10 +31,10 @@ namespace cadp {
 // What one finished episode did.
 struct EpisodeSummary {
   double episode_return = 0;
-  bool battle_won = false;
+  bool battle_won = false;  // won, by the spec's win_key (SMAC's battle_won)
   int length = 0;
-  int dead_allies = 0;
-  int dead_enemies = 0;
+  // The last step's StepInfo::values (the spec's step_info_keys).
+  absl::InlinedVector<double, 8> final_info;
 };
 
 // Optional per-step trace of a test episode (Evaluate with record).

@@ -28,6 +28,8 @@ class AgreeGame : public Environment {
     spec_.obs_feature_names = {"time_left"};
     spec_.state_feature_names = {"time_left_0", "time_left_1"};
     spec_.action_names = {"wait", "agree"};
+    spec_.step_info_keys = {"battle_won"};
+    spec_.win_key = "battle_won";
   }
   const EnvironmentSpec& spec() const override { return spec_; }
   void WriteObservations(absl::Span<float> out) const override {
@@ -49,7 +51,7 @@ class AgreeGame : public Environment {
     agreed_ += agree ? 1 : 0;
     ++t_;
     r.terminated = t_ == kSteps;
-    r.info.battle_won = r.terminated && agreed_ == kSteps;
+    r.info.values = {r.terminated && agreed_ == kSteps ? 1.0 : 0.0};
     return r;
   }
   bool IsActionAvailable(int, int) const override { return true; }

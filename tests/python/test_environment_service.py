@@ -55,6 +55,26 @@ def test_every_cell_of_every_matrix_game(client, scenario):
         assert stats["mean_return"] == pytest.approx(float(payoff.mean()), rel=1e-6)
 
 
+def test_step_info_is_the_scenarios_own_keys(client):
+    """SMAC's info dict for combat (battle_won, dead_allies, dead_enemies, with their types), no
+    family keys for the matrix games; the spec names them and the win key."""
+    combat = client.scenario("combat/3m").spec
+    assert combat.step_info_keys == ["battle_won", "dead_allies", "dead_enemies"]
+    assert combat.win_key == "battle_won"
+    with client.create_environments("combat/3m", count=1, seed=1) as envs:
+        envs.reset()
+        info = envs.step(np.ones((1, 3), np.int32)).info[0]  # everyone stops
+        assert set(info) == {"battle_won", "dead_allies", "dead_enemies", "episode_limit",
+                             "episode_step"}
+        assert info["battle_won"] is False and isinstance(info["dead_allies"], int)
+    matrix = client.scenario("matrix/penalty").spec
+    assert matrix.step_info_keys == [] and matrix.win_key == ""
+    with client.create_environments("matrix/penalty", count=1, seed=1) as envs:
+        envs.reset()
+        info = envs.step(np.zeros((1, 2), np.int32)).info[0]
+        assert set(info) == {"episode_limit", "episode_step"}
+
+
 def test_environments_are_closed_by_the_context_manager(client):
     with client.create_environments("matrix/climbing", count=2) as envs:
         ids = set(envs.env_ids)

@@ -54,11 +54,15 @@ class EnvSpec:
     obs_feature_names: List[str]
     state_feature_names: List[str]
     action_names: List[str]
+    # The keys of each step's info values, and the one that means a win ("" for none).
+    step_info_keys: List[str] = dataclasses.field(default_factory=list)
+    win_key: str = ""
 
     @classmethod
     def from_proto(cls, p) -> "EnvSpec":
         return cls(p.n_agents, p.n_actions, p.obs_size, p.state_size, p.episode_limit, p.unit_dim,
-                   list(p.obs_feature_names), list(p.state_feature_names), list(p.action_names))
+                   list(p.obs_feature_names), list(p.state_feature_names), list(p.action_names),
+                   list(p.step_info_keys), p.win_key)
 
     def env_info(self) -> Dict[str, int]:
         """SMAC's get_env_info() dictionary."""
@@ -78,13 +82,22 @@ class Scenario:
     options: List[Dict[str, str]]
 
 
+# SMAC's info values with their SMAC types (the wire carries every value as a double).
+_INFO_TYPES = {"battle_won": bool, "dead_allies": int, "dead_enemies": int}
+
+
+def _info_values(values) -> dict:
+    return {k: _INFO_TYPES.get(k, float)(v) for k, v in sorted(values.items())}
+
+
 @dataclasses.dataclass
 class Batch:
     """B environments after a reset or a step, under SMAC's names.
 
     obs [B, N, obs_size] float32, state [B, state_size] float32, avail_actions [B, N, n_actions]
-    uint8, reward [B] float32, terminated [B] bool, truncated [B] bool, info: B dicts with
-    battle_won, dead_allies, dead_enemies, episode_limit, episode_step.
+    uint8, reward [B] float32, terminated [B] bool, truncated [B] bool, info: B dicts, SMAC's
+    info dict: the scenario's own keys (EnvSpec's step_info_keys; battle_won, dead_allies,
+    dead_enemies for combat, as bool, int, int), episode_limit and episode_step.
     """
     env_ids: List[str]
     obs: np.ndarray
@@ -97,9 +110,8 @@ class Batch:
 
     @classmethod
     def from_proto(cls, b) -> "Batch":
-        info = [{"battle_won": i.battle_won, "dead_allies": i.dead_allies,
-                 "dead_enemies": i.dead_enemies, "episode_limit": i.episode_limit,
-                 "episode_step": i.episode_step} for i in b.infos]
+        info = [dict(_info_values(i.values), episode_limit=i.episode_limit,
+                     episode_step=i.episode_step) for i in b.infos]
         return cls(list(b.env_ids), to_numpy(b.observations), to_numpy(b.state),
                    to_numpy(b.avail_actions), np.asarray(b.rewards, np.float32),
                    np.asarray(b.terminated, bool), np.asarray(b.truncated, bool), info)

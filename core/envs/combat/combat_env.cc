@@ -84,6 +84,8 @@ void CombatEnv::BuildSpec() {
                                (options_.state_last_action ? n_agents_ * n_actions : 0) +
                                (options_.state_timestep_number ? 1 : 0);
   spec_.unit_dim = ally_state_;
+  spec_.step_info_keys = {"battle_won", "dead_allies", "dead_enemies"};  // SMAC's info dict
+  spec_.win_key = "battle_won";
 
   spec_.action_names = {"no-op", "stop", "move_north", "move_south", "move_east", "move_west"};
   for (int k = kFirstTargetAction; k < n_actions; ++k) {
@@ -360,15 +362,17 @@ StepResult CombatEnv::DoStep(absl::Span<const int32_t> actions) {
   StepResult r;
   r.reward = ComputeReward(end);
   r.terminated = end != 2;
-  r.info.battle_won = end == 1;
+  int dead_allies = 0, dead_enemies = 0;
   for (int i = 0; i < n_units_; ++i) {
     if (units_[i].alive) continue;
     if (i < n_agents_) {
-      ++r.info.dead_allies;
+      ++dead_allies;
     } else {
-      ++r.info.dead_enemies;
+      ++dead_enemies;
     }
   }
+  r.info.values = {end == 1 ? 1.0 : 0.0, static_cast<double>(dead_allies),
+                   static_cast<double>(dead_enemies)};  // spec_.step_info_keys' order
   return r;
 }
 

@@ -669,8 +669,8 @@ TEST(CombatRewardTest, KillsDamageAndWinAreScaledAsSmac) {
   auto r = env->Step({kFirstTargetAction, kStop, kStop});
   ASSERT_TRUE(r.ok());
   EXPECT_TRUE(r->terminated);
-  EXPECT_TRUE(r->info.battle_won);
-  EXPECT_EQ(r->info.dead_enemies, 3);
+  EXPECT_TRUE(r->info.Won(env->spec()));
+  EXPECT_EQ(r->info.Value(env->spec(), "dead_enemies"), 3);
   EXPECT_NEAR(r->reward, (1 + 10 + 200) / (365.0f / 20), 1e-4);
 }
 
@@ -684,7 +684,8 @@ TEST(CombatRewardTest, MedivacLeftAloneLoses) {
   }
   auto r = env->Step(std::vector<int32_t>(10, kStop));
   ASSERT_TRUE(r.ok());
-  EXPECT_TRUE(r->info.battle_won) << "SMAC's MMM rule: an enemy with only a medivac has lost";
+  EXPECT_TRUE(r->info.Won(env->spec()))
+      << "SMAC's MMM rule: an enemy with only a medivac has lost";
 }
 
 // SMAC checks only_medivac_left before the draw: on MMM maps both sides dead is a defeat (a
@@ -699,7 +700,7 @@ TEST(CombatRewardTest, BothSidesDeadIsADefeatOnMmmAndADrawElsewhere) {
       auto r = env->Step(std::vector<int32_t>(env->n_agents(), kStop));
       ASSERT_TRUE(r.ok()) << r.status();
       EXPECT_TRUE(r->terminated);
-      EXPECT_FALSE(r->info.battle_won);
+      EXPECT_FALSE(r->info.Won(env->spec()));
       rewards[defeat] = r->reward;
     }
     // The defeat reward is paid on a defeat only.

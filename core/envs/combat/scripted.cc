@@ -258,7 +258,7 @@ absl::StatusOr<ScriptResult> PlayScriptedEpisodes(Environment& env, absl::string
       total_return += step.reward;
       done = step.terminated || step.truncated;
       if (done) {
-        r.wins += step.info.battle_won ? 1 : 0;
+        r.wins += step.info.Won(env.spec()) ? 1 : 0;
         total_length += step.info.episode_step;
       }
     }
