@@ -34,11 +34,12 @@ DEADLINE_S = 180.0
 # A DEADLINE_EXCEEDED that came this much before the deadline was the server's own choice.
 SERVER_CHOSE_BEFORE_S = 10.0
 TINY = {"t_max": "600", "learner.batch_size": "4", "learner.buffer_size": "16",
-        "agent.hidden_dim": "8", "agent.attention_embed_dim": "4", "mixer.embed_dim": "4",
+        "agent.hidden_dim": "8", "agent.attention_embed_dim": "4", "mixer.qmix.embed_dim": "4",
+        "mixer.qplex.embed_dim": "4",
         "evaluation.test_episodes": "1", "evaluation.test_interval": "300"}
 CONFIG_PATHS = ["agent.attention_heads", "agent.hidden_dim", "checkpoint.keep",
                 "evaluation.test_episodes", "learner.batch_size", "learner.buffer_size",
-                "learner.td_lambda", "mixer.embed_dim", "mixer.qplex_num_kernel",
+                "learner.td_lambda", "mixer.qmix.embed_dim", "mixer.qplex.num_kernel",
                 "runner.parallel_envs", "log_interval_t_env", "env_options.episode_limit",
                 "env_options.sight_range", "learner.lr", "pruning.alpha"]
 CONFIG_VALUES = ["0", "-1", "1", "3", "100000", "2000000000", "9223372036854775807", "1e300",

@@ -15,7 +15,8 @@ from conftest import ServerProcess, wait_until
 
 # Tiny networks and batches: runs of a few thousand steps finish in about a second.
 TINY = {"learner.batch_size": 4, "learner.buffer_size": 64, "agent.hidden_dim": 16,
-        "agent.attention_embed_dim": 8, "agent.attention_heads": 2, "mixer.embed_dim": 8,
+        "agent.attention_embed_dim": 8, "agent.attention_heads": 2, "mixer.qmix.embed_dim": 8,
+        "mixer.qplex.embed_dim": 8,
         "evaluation.test_interval": 1000, "evaluation.test_episodes": 2,
         "log_interval_t_env": 500, "learner.target_update_interval_episodes": 20}
 

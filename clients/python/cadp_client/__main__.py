@@ -71,7 +71,7 @@ def _env_random(client: Client, args) -> int:
                 batch = envs.step([actions])
                 total += float(batch.reward[0])
                 if batch.done[0]:
-                    wins += int(batch.info[0]["battle_won"])
+                    wins += int(batch.won(envs.spec))
                     break
             returns.append(total)
     print("episodes=%d mean_return=%.4f win_rate=%.4f" % (
@@ -100,7 +100,7 @@ def _render(client: Client, args) -> int:
     plot.render_episode(frames, args.out, fps=args.fps,
                         title="%s %s" % (args.name, args.policy))
     print("wrote %s: %d frames, return %.3f, battle_won %s" % (
-        args.out, len(frames), total, batch.info[0]["battle_won"]))
+        args.out, len(frames), total, batch.won(envs.spec)))
     return 0
 
 
@@ -186,7 +186,7 @@ def _act(client: Client, args) -> int:
             step += 1
             print("step %d actions %s reward %.3f" % (step, r.actions[0].tolist(), r.batch.reward[0]))
             done = bool(r.batch.done[0])
-        print("return %.3f battle_won %s" % (total, r.batch.info[0]["battle_won"]))
+        print("return %.3f battle_won %s" % (total, r.batch.won(envs.spec)))
         if args.out:
             # What the trained policy does, frame by frame (docs/environments.md, "Exploits
             # closed": watch it before believing a win rate).

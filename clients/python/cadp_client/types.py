@@ -108,6 +108,11 @@ class Batch:
     truncated: np.ndarray
     info: List[dict]
 
+    def won(self, spec: "EnvSpec", i: int = 0) -> bool:
+        """Whether environment i's step won its episode (the spec's win_key, SMAC's battle_won;
+        False for scenarios without one)."""
+        return bool(spec.win_key) and bool(self.info[i].get(spec.win_key, False))
+
     @classmethod
     def from_proto(cls, b) -> "Batch":
         info = [dict(_info_values(i.values), episode_limit=i.episode_limit,
