@@ -343,6 +343,17 @@ def run_state(campaign, run_id):
     return status.get("state", "")
 
 
+def pending_runs(campaign):
+    """The unfinished runs in the order to run them: those already started (paused or failed,
+    each holding a checkpoint and its replay buffer on disk) first, then the manifest's order.
+    campaign.json keeps runs in a dict with sorted keys, so its order is not the manifest's."""
+    order = [run["run_id"] for run in expand_manifest(campaign.state["manifest"])]
+    unfinished = [rid for rid in order if not campaign.state["runs"][rid].get("finished")]
+    started = [rid for rid in unfinished
+               if os.path.exists(os.path.join(campaign.run_dir(rid), "config.json"))]
+    return started + [rid for rid in unfinished if rid not in started]
+
+
 def drive(campaign, jobs, results_dir):
     """Runs every unfinished run, `jobs` at a time, until all completed; returns 0 when they did.
     A run whose cadp-train exits without completing (FAILED, or a signal) is reported and left for
@@ -364,7 +375,7 @@ def drive(campaign, jobs, results_dir):
     running = []  # (Popen, run_id, start time)
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    pending = [rid for rid, r in campaign.state["runs"].items() if not r.get("finished")]
+    pending = pending_runs(campaign)
     failed = []
     for rid in list(pending):
         # Completed before the runner could finish it (killed in between).

@@ -217,3 +217,23 @@ def test_seeds_first_orders_the_runs_seed_by_seed():
     order = [(r["preset"], r["seed"]) for r in module.expand_manifest(dict(manifest,
                                                                            seeds_first=True))]
     assert order == [("vdn", 1), ("qmix", 1), ("vdn", 2), ("qmix", 2)]
+
+
+def test_a_resume_keeps_the_manifest_order_and_finishes_started_runs_first(tmp_path):
+    """campaign.json stores its runs under sorted keys; a resume must still run seed by seed
+    (not alphabetically), and first the runs that were paused with a checkpoint on disk."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("campaign_module", CAMPAIGN)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    manifest = {"presets": ["vdn", "qmix"], "scenarios": ["combat/3m"], "seeds": [1, 2],
+                "seeds_first": True}
+    runs = {r["run_id"]: r for r in module.expand_manifest(manifest)}
+    campaign = module.Campaign.__new__(module.Campaign)
+    campaign.dir = str(tmp_path)
+    campaign.state = {"manifest": manifest, "runs": dict(sorted(runs.items()))}
+    campaign.state["runs"]["vdn-combat-3m-s1"]["finished"] = True
+    started = "qmix-combat-3m-s2"
+    os.makedirs(os.path.join(campaign.run_dir(started)))
+    open(os.path.join(campaign.run_dir(started), "config.json"), "w").close()
+    assert module.pending_runs(campaign) == [started, "qmix-combat-3m-s1", "vdn-combat-3m-s2"]
