@@ -4,6 +4,7 @@
 #define CADP_CORE_LEARNERS_LEARNER_CONFIG_H_
 
 #include <cstdint>
+#include <string>
 
 namespace cadp {
 
@@ -17,6 +18,9 @@ enum class PruningNormalization {
 };
 
 struct LearnerConfig {
+  // The training algorithm (core/algorithms' registry; PyMARL's `learner`): "q_learner" is the
+  // value-decomposition Q-learner family (IQL, VDN, QMIX, QPLEX, with or without CADP).
+  std::string name = "q_learner";
   OptimizerKind optimizer = OptimizerKind::kAdam;
   double lr = 5e-4;
   double gamma = 0.99;

@@ -56,6 +56,7 @@
 #include "core/envs/episode_batch.h"
 #include "core/envs/spec.h"
 #include "core/learners/learner_config.h"
+#include "core/learners/learner_metric.h"
 #include "core/mixers/mixer.h"
 #include "core/mixers/mixer_config.h"
 #include "core/nn/optim.h"
@@ -63,14 +64,6 @@
 #include "core/nn/tape.h"
 
 namespace cadp {
-
-// One scalar a learner step reports, as the Run logs it: the metrics.jsonl key (the mean over the
-// learner steps of a log window) and the checkpoint entry of the window's running sum. The
-// learner declares its list (metrics()), so the Run writes whatever keys an algorithm has.
-struct LearnerMetric {
-  std::string key;           // "td_loss"
-  std::string window_entry;  // "window.td_loss"
-};
 
 // What one learner step reports (the metrics schema's names, design section 2).
 struct LearnerStats {

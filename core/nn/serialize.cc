@@ -153,6 +153,19 @@ absl::StatusOr<int64_t> TensorArchive::GetInt(absl::string_view name) const {
   return v;
 }
 
+void TensorArchive::PutRngState(absl::string_view name, const Rng::State& state) {
+  for (int i = 0; i < 4; ++i) PutInt(absl::StrCat(name, ".", i), static_cast<int64_t>(state[i]));
+}
+
+absl::StatusOr<Rng::State> TensorArchive::GetRngState(absl::string_view name) const {
+  Rng::State state;
+  for (int i = 0; i < 4; ++i) {
+    ASSIGN_OR_RETURN(int64_t v, GetInt(absl::StrCat(name, ".", i)));
+    state[i] = static_cast<uint64_t>(v);
+  }
+  return state;
+}
+
 absl::StatusOr<double> TensorArchive::GetDouble(absl::string_view name) const {
   auto it = entries_.find(name);
   if (it == entries_.end()) return absl::NotFoundError(absl::StrCat("no entry named ", name));

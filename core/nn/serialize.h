@@ -32,6 +32,7 @@
 #include "absl/strings/string_view.h"
 #include "core/nn/parameter.h"
 #include "core/nn/tensor.h"
+#include "core/util/rng.h"
 
 namespace cadp::nn {
 
@@ -53,6 +54,8 @@ class TensorArchive {
   void PutMatrix(absl::string_view name, const std::vector<int64_t>& shape, const Matrix<T>& m);
   void PutInt(absl::string_view name, int64_t value);
   void PutDouble(absl::string_view name, double value);
+  // A random generator's state as four integers "<name>.0" .. "<name>.3".
+  void PutRngState(absl::string_view name, const Rng::State& state);
 
   // Reads `name` into *out, resized to [rows, cols]; the stored shape must equal `shape`
   // (NOT_FOUND if absent, INVALID_ARGUMENT on a shape or dtype mismatch). float32 and float64
@@ -62,6 +65,7 @@ class TensorArchive {
                          Index cols, Matrix<T>* out) const;
   absl::StatusOr<int64_t> GetInt(absl::string_view name) const;
   absl::StatusOr<double> GetDouble(absl::string_view name) const;
+  absl::StatusOr<Rng::State> GetRngState(absl::string_view name) const;
 
   bool Contains(absl::string_view name) const;
   const std::map<std::string, Entry, std::less<>>& entries() const { return entries_; }

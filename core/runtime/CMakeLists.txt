@@ -1,17 +1,16 @@
-# The training runtime: replay buffer, episode runner, epsilon schedule, evaluation, the Run and
-# its checkpoints and metrics, presets, and the local trainer cadp-train.
+# The training runtime: the Run (its loop over an Algorithm, evaluation, checkpoints, metrics and
+# files), acting sessions, run configs and presets, and the local trainer cadp-train.
 add_library(cadp_runtime
   acting_sessions.cc
-  episode_runner.cc
   presets.cc
-  replay_buffer.cc
   run.cc
   run_checkpoint.cc
   run_evaluation.cc
   run_files.cc
   run_config.cc
 )
-target_link_libraries(cadp_runtime PUBLIC cadp_learners cadp_envs cadp_nn cadp_util)
+target_link_libraries(cadp_runtime PUBLIC cadp_algorithms cadp_rollout cadp_learners cadp_envs
+                      cadp_nn cadp_util)
 cadp_warnings(cadp_runtime)
 
 add_executable(cadp-train cadp_train.cc)
@@ -21,8 +20,7 @@ cadp_warnings(cadp-train)
 
 if(CADP_BUILD_TESTS)
   cadp_test(NAME runtime_test
-            SOURCES run_config_test.cc replay_buffer_test.cc episode_runner_test.cc
-                    acting_sessions_test.cc
+            SOURCES run_config_test.cc acting_sessions_test.cc
             LIBS cadp_runtime
             LABELS runtime)
   cadp_test(NAME run_test SOURCES run_test.cc LIBS cadp_runtime LABELS runtime)

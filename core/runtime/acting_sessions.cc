@@ -6,7 +6,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "core/runtime/action_selection.h"
+#include "core/rollout/action_selection.h"
 #include "core/util/status_macros.h"
 
 namespace cadp {

@@ -19,12 +19,9 @@
 #include "absl/strings/strip.h"
 #include "core/envs/episode_batch.h"
 #include "core/envs/registry.h"
-#include "core/learners/q_learner.h"
 #include "core/mixers/registry.h"
 #include "core/nn/serialize.h"
-#include "core/runtime/episode_runner.h"
-#include "core/runtime/epsilon_schedule.h"
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/episode_runner.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
 #include "core/runtime/run_internal.h"
@@ -42,31 +39,21 @@ using run_internal::WriteText;
 
 int64_t RunMemory::total() const { return replay_bytes + batch_bytes + parameter_bytes; }
 
+AlgorithmSetup MakeAlgorithmSetup(const RunConfig& c, const EnvironmentSpec& spec) {
+  return AlgorithmSetup{.agent = c.agent, .mixer = c.mixer, .learner = c.learner,
+                        .exploration = c.exploration, .pruning = c.pruning, .spec = spec,
+                        .seed = c.seed};
+}
+
 RunMemory EstimateRunMemory(const RunConfig& c, const EnvironmentSpec& spec) {
   RunMemory m;
-  m.replay_bytes = ReplayBuffer::Bytes(c.learner.buffer_size, spec);
-  // The learner's tape over a sampled batch, for the online and the target networks: per (episode,
-  // step, agent) row the GRU (about 12 hidden-sized values with its gates), the advice (per head
-  // q, k, v and the scores) and the inputs; per (episode, step) the mixer's hypernetwork outputs.
-  const double rows = static_cast<double>(c.learner.batch_size) * (spec.episode_limit + 1);
-  const double h = c.agent.hidden_dim, e = c.agent.attention_embed_dim,
-               heads = c.agent.attention_heads, n = spec.n_agents;
-  const double per_agent = 12 * h + heads * (3 * e + n) + 2 * (spec.obs_size + spec.n_actions + n);
-  // The mixer's own estimates (core/mixers/registry.h); a config that does not resolve has been
-  // rejected by validation before any estimate is asked for, and counts no mixer here.
-  const MixerType* mixer = FindMixerType(c.mixer.name);
-  const auto mixer_params = ResolveMixerParams(c.mixer);
-  const auto mixer_estimate = [&](const auto& fn) {
-    return mixer != nullptr && mixer_params.ok() && fn ? fn(*mixer_params, spec) : 0.0;
-  };
-  const double per_step = mixer != nullptr ? mixer_estimate(mixer->activations_per_row) : 0.0;
-  m.batch_bytes = static_cast<int64_t>(2 * rows * (n * per_agent + per_step) * sizeof(float));
-  // Weights, gradients, two Adam moments, the target copy and the acting snapshot: six copies.
-  const double in = spec.obs_size + spec.n_actions + n;
-  const double agent_params = in * h + 3 * 2 * h * h + h * (spec.n_actions + 1) +
-                              heads * 3 * h * e + heads * e * h;
-  const double mixer_count = mixer != nullptr ? mixer_estimate(mixer->parameter_count) : 0.0;
-  m.parameter_bytes = static_cast<int64_t>(6 * (agent_params + mixer_count) * sizeof(float));
+  // Validation has rejected an unknown algorithm before any estimate is asked for.
+  const AlgorithmType* type = FindAlgorithmType(c.learner.name);
+  if (type == nullptr || !type->estimate_memory) return m;
+  const AlgorithmMemory a = type->estimate_memory(MakeAlgorithmSetup(c, spec));
+  m.replay_bytes = a.data_bytes;
+  m.batch_bytes = a.batch_bytes;
+  m.parameter_bytes = a.parameter_bytes;
   return m;
 }
 
@@ -165,18 +152,11 @@ absl::Status Run::Init(int64_t max_memory_bytes) {
   ASSIGN_OR_RETURN(auto test_envs, MakeEnvs(config_, k_test, config_.seed + kTestSeedOffset));
   runner_ = std::make_unique<EpisodeRunner>(std::move(envs));
   test_runner_ = std::make_unique<EpisodeRunner>(std::move(test_envs));
-  ASSIGN_OR_RETURN(learner_, QLearner::Create(config_.agent, config_.mixer, config_.learner,
-                                              config_.pruning, spec_, config_.seed));
-  // The replay buffer, the bulk of a run's memory, exists only while the run can train
-  // (EnsureBuffer); a finished run, or one opened from disk in a final state, holds none.
-  buffer_.reset();
-  records_.clear();
-  for (int i = 0; i < k; ++i) records_.push_back(ReplayBuffer::NewEpisode(spec_));
-  batch_ = std::make_unique<EpisodeBatch>();
-  const Rng root(config_.seed);
-  sample_rng_ = root.Fork(1);
-  explore_rng_ = root.Fork(2);
-  test_rng_ = root.Fork(3);
+  // The algorithm holds its collected data (the replay buffer, the bulk of a run's memory) only
+  // while the run can train (PrepareTraining); a finished run, or one opened from disk in a final
+  // state, holds none. It forks its own streams of the seed (1 and 2 for the Q-learner).
+  ASSIGN_OR_RETURN(algorithm_, CreateAlgorithm(MakeAlgorithmSetup(config_, spec_)));
+  test_rng_ = Rng(config_.seed).Fork(3);
   // PyMARL tests right after the first training episode.
   last_test_t_ = -config_.evaluation.test_interval - 1;
   window_ = Window();
@@ -184,7 +164,7 @@ absl::Status Run::Init(int64_t max_memory_bytes) {
   absl::MutexLock lock(&mu_);
   status_.run_id = run_id_;
   status_.preset = preset_;
-  snapshot_ = learner_->Snapshot();
+  snapshot_ = algorithm_->Snapshot();
   return absl::OkStatus();
 }
 
@@ -305,7 +285,7 @@ absl::Status Run::Stop() {
   }
   Finish(RunState::kStopped, "");
   absl::MutexLock exclusive(&exclusive_);
-  buffer_.reset();
+  algorithm_->ReleaseTraining();
   return absl::OkStatus();
 }
 
@@ -393,7 +373,7 @@ void Run::Work() {
     }
     WriteStatus();
   } else {
-    buffer_.reset();  // the final checkpoint is written; acting needs only the weights
+    algorithm_->ReleaseTraining();  // the final checkpoint is written; acting needs the weights
     Finish(final_state, error);
     absl::MutexLock lock(&mu_);
     worker_active_ = false;
@@ -401,7 +381,7 @@ void Run::Work() {
 }
 
 absl::Status Run::Iterate() {
-  RETURN_IF_ERROR(EnsureBuffer());
+  RETURN_IF_ERROR(algorithm_->PrepareTraining());
   const bool cadp = IsCadp(config_);
   int64_t t_env, episode;
   Phase phase;
@@ -413,17 +393,16 @@ absl::Status Run::Iterate() {
     phase = status_.phase;
     policy = snapshot_;
   }
-  const EpsilonSchedule schedule(config_.exploration.epsilon_start,
-                                 config_.exploration.epsilon_finish,
-                                 config_.exploration.epsilon_anneal_t_env);
-  const double epsilon = schedule.At(t_env);
+  IterationContext context;
+  context.t_env = t_env;
+  context.episode = episode;
+  context.pruning_weight = cadp && phase == Phase::kPruning ? config_.pruning.alpha : 0.0;
   // The behaviour policy is the centralized network for CADP agents (cadp-reference 3.4).
-  const ExecutionMode behaviour =
-      cadp ? ExecutionMode::kCentralized : ExecutionMode::kDecentralized;
-  ASSIGN_OR_RETURN(auto episodes,
-                   runner_->Run(*policy, behaviour, epsilon, explore_rng_, &records_));
+  context.behaviour = cadp ? ExecutionMode::kCentralized : ExecutionMode::kDecentralized;
+  context.policy = policy.get();
+  ASSIGN_OR_RETURN(IterationResult result, algorithm_->Iterate(*runner_, context));
+  const std::vector<EpisodeSummary>& episodes = result.episodes;
   for (size_t i = 0; i < episodes.size(); ++i) {
-    buffer_->Insert(records_[i], episodes[i].length);
     t_env += episodes[i].length;
     ++episode;
     ++window_.episodes;
@@ -436,20 +415,13 @@ absl::Status Run::Iterate() {
     status_.t_env = t_env;
     status_.episode = episode;
   }
-  if (buffer_->CanSample(config_.learner.batch_size)) {
-    buffer_->Sample(config_.learner.batch_size, sample_rng_, batch_.get());
-    const double weight = cadp && phase == Phase::kPruning ? config_.pruning.alpha : 0.0;
-    const LearnerStats stats = learner_->Train(*batch_, weight);
-    ++window_.learner_steps;
-    window_.learner_sums.resize(stats.metrics.size(), 0.0);
-    for (size_t k = 0; k < stats.metrics.size(); ++k) {
-      window_.learner_sums[k] += stats.metrics[k].second;
+  if (result.learner_steps > 0) {
+    window_.learner_steps += result.learner_steps;
+    window_.learner_sums.resize(result.metric_sums.size(), 0.0);
+    for (size_t k = 0; k < result.metric_sums.size(); ++k) {
+      window_.learner_sums[k] += result.metric_sums[k];
     }
     PublishSnapshot();
-  }
-  if (episode - last_target_update_episode_ >= config_.learner.target_update_interval_episodes) {
-    learner_->UpdateTargets();
-    last_target_update_episode_ = episode;
   }
   // The schedule: PRUNING once t_env passes T, unless the phase was set by hand.
   bool switched = false;
@@ -475,10 +447,10 @@ absl::Status Run::Iterate() {
 }
 
 void Run::PublishSnapshot() {
-  std::shared_ptr<const Policy> fresh = learner_->Snapshot();
+  std::shared_ptr<const Policy> fresh = algorithm_->Snapshot();
   absl::MutexLock lock(&mu_);
   snapshot_ = std::move(fresh);
-  status_.train_steps = learner_->train_steps();
+  status_.train_steps = algorithm_->train_steps();
 }
 
 std::shared_ptr<const Policy> Run::policy() const {

@@ -5,20 +5,23 @@
 // Phases (CADP): ADVISING until t_env passes pruning.start_t_env, then PRUNING, unless SetPhase
 // chose a phase by hand (the schedule then leaves it alone).
 //
-// The worker loop follows PyMARL's run.py: collect one episode per environment with the
-// centralized behaviour policy (epsilon-greedy), insert it into the replay buffer, take one
-// learner step once the buffer holds a batch, update the target networks every
-// target_update_interval_episodes episodes, evaluate CADP(C) and CADP(D) every test_interval
-// steps (one block for non-CADP agents), and append a metrics record every log_interval_t_env
-// steps to <run_dir>/metrics.jsonl (names: docs/algorithms.md, "Metrics").
+// The worker loop follows PyMARL's run.py: one iteration of the run's algorithm (learner.name,
+// core/algorithms/algorithm.h: it collects episodes with its own strategy and trains; the
+// Q-learner plays one episode per environment with the centralized epsilon-greedy behaviour
+// policy, stores it in its replay buffer, takes one learner step once the buffer holds a batch and
+// updates its target networks), then the CADP phase schedule, an evaluation of CADP(C) and CADP(D)
+// every test_interval steps (one block for non-CADP agents), and a metrics record every
+// log_interval_t_env steps appended to <run_dir>/metrics.jsonl (names: docs/algorithms.md,
+// "Metrics"; the algorithm's own scalars are the keys its metrics() declares).
 //
 // Files in run_dir: config.json (the effective RunConfig), status.json (state, phase, counters;
-// rewritten on every change), metrics.jsonl, checkpoints/<t_env>.ckpt (parameters, optimizer,
-// target networks, counters, RNG states of sampling, exploration and environments, and with
-// checkpoint.include_replay the replay buffer; written to a temporary file, fsynced, renamed).
+// rewritten on every change), metrics.jsonl, checkpoints/<t_env>.ckpt (the run's counters, log
+// window and RNG states of evaluation and environments, plus the algorithm's state: parameters,
+// optimizer, target networks, its RNG streams, and with checkpoint.include_replay its collected
+// data; written to a temporary file, fsynced, renamed).
 //
-// Thread-safety: all public methods are safe for concurrent use. The learner and the buffer are
-// touched only by the worker thread, or by the caller while no worker runs. Acting reads the
+// Thread-safety: all public methods are safe for concurrent use. The algorithm is touched only by
+// the worker thread, or by the caller while no worker runs. Acting reads the
 // immutable snapshot policy(), replaced after every learner step.
 //
 // Example:
@@ -40,14 +43,12 @@
 #include "absl/time/time.h"
 #include "core/agents/policy.h"
 #include "core/envs/environment.h"
-#include "core/learners/q_learner.h"
-#include "core/runtime/episode_runner.h"
+#include "core/algorithms/algorithm.h"
+#include "core/rollout/episode_runner.h"
 #include "core/runtime/run_config.h"
 #include "core/util/json.h"
 
 namespace cadp {
-
-class ReplayBuffer;
 
 enum class RunState { kCreated, kRunning, kPaused, kCompleted, kStopped, kFailed };
 enum class Phase { kAdvising, kPruning };
@@ -82,8 +83,9 @@ struct RunEvent {
 };
 
 // The memory a run will hold, estimated from its config and spec before anything is allocated
-// (the replay buffer exactly, the learner's batch tape and the parameters by their dominant terms),
-// so that a config asking for more than the machine has is refused instead of killing the server.
+// (the algorithm's estimate: for the Q-learner the replay buffer exactly, the learner's batch tape
+// and the parameters by their dominant terms), so that a config asking for more than the machine
+// has is refused instead of killing the server.
 struct RunMemory {
   int64_t replay_bytes = 0;
   int64_t batch_bytes = 0;
@@ -174,8 +176,6 @@ class Run {
   absl::StatusOr<int64_t> WriteCheckpoint();
   // load_replay false skips a stored replay buffer (the run then holds none).
   absl::Status LoadCheckpoint(const std::string& path, bool load_replay = true);
-  // Allocates the replay buffer if the run holds none (RESOURCE_EXHAUSTED when memory runs out).
-  absl::Status EnsureBuffer();
   void PublishSnapshot();
   // Appends to the event log, in memory and in events.jsonl.
   void AddEvent(RunEvent::Kind kind, Json data);
@@ -194,14 +194,10 @@ class Run {
   EnvironmentSpec spec_;
 
   // Owned by the worker (or by a caller while no worker runs).
-  std::unique_ptr<QLearner> learner_;
-  std::unique_ptr<ReplayBuffer> buffer_;
+  std::unique_ptr<Algorithm> algorithm_;
   std::unique_ptr<EpisodeRunner> runner_;
   std::unique_ptr<EpisodeRunner> test_runner_;
-  std::vector<EpisodeBatch> records_;
-  std::unique_ptr<EpisodeBatch> batch_;
-  Rng sample_rng_, explore_rng_, test_rng_;
-  int64_t last_target_update_episode_ = 0;
+  Rng test_rng_;
   int64_t last_test_t_ = 0;
   int64_t last_log_t_ = 0;
   int64_t last_checkpoint_t_ = 0;
@@ -210,7 +206,7 @@ class Run {
   struct Window {
     int episodes = 0, wins = 0, learner_steps = 0;
     double return_sum = 0, length_sum = 0;
-    // The learner's scalars summed over its steps, in the order of learner_->metrics().
+    // The learner's scalars summed over its steps, in the order of algorithm_->metrics().
     std::vector<double> learner_sums;
     int64_t t_env_start = 0;
     absl::Time start;

@@ -18,12 +18,9 @@
 #include "absl/strings/strip.h"
 #include "core/envs/episode_batch.h"
 #include "core/envs/registry.h"
-#include "core/learners/q_learner.h"
 #include "core/mixers/registry.h"
 #include "core/nn/serialize.h"
-#include "core/runtime/episode_runner.h"
-#include "core/runtime/epsilon_schedule.h"
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/episode_runner.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
 #include "core/runtime/run_internal.h"
@@ -31,10 +28,8 @@
 
 namespace cadp {
 namespace fs = std::filesystem;
-using run_internal::GetRng;
 using run_internal::kCheckpointFormat;
 using run_internal::kWindowTestPrefix;
-using run_internal::PutRng;
 
 std::vector<int64_t> Run::CheckpointSteps() const {
   std::vector<int64_t> steps;
@@ -62,8 +57,8 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
     a.PutInt("phase", status_.phase == Phase::kPruning ? 1 : 0);
     a.PutInt("phase_manual", status_.phase_manual ? 1 : 0);
   }
-  learner_->Save(&a);
-  a.PutInt("last_target_update_episode", last_target_update_episode_);
+  // A finished run has released its collected data: its later checkpoints carry none.
+  algorithm_->Save(config_.checkpoint.include_replay, &a);
   a.PutInt("last_test_t", last_test_t_);
   a.PutInt("last_log_t", last_log_t_);
   a.PutInt("tested_once", tested_once_ ? 1 : 0);
@@ -73,7 +68,7 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
   a.PutInt("window.t_env_start", window_.t_env_start);
   a.PutDouble("window.return_sum", window_.return_sum);
   a.PutDouble("window.length_sum", window_.length_sum);
-  const std::vector<LearnerMetric>& metrics = learner_->metrics();
+  const std::vector<LearnerMetric>& metrics = algorithm_->metrics();
   for (size_t k = 0; k < metrics.size(); ++k) {
     a.PutDouble(metrics[k].window_entry,
                 k < window_.learner_sums.size() ? window_.learner_sums[k] : 0.0);
@@ -87,19 +82,13 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
     a.PutDouble(absl::StrFormat("%s%02d.%s", kWindowTestPrefix, i, pending[i].first),
                 pending[i].second.number());
   }
-  PutRng(&a, "rng.sample", sample_rng_.state());
-  PutRng(&a, "rng.explore", explore_rng_.state());
-  PutRng(&a, "rng.test", test_rng_.state());
+  a.PutRngState("rng.test", test_rng_.state());
   for (int i = 0; i < runner_->size(); ++i) {
-    PutRng(&a, absl::StrCat("rng.env.", i), runner_->env(i).random_state());
+    a.PutRngState(absl::StrCat("rng.env.", i), runner_->env(i).random_state());
   }
   for (int i = 0; i < test_runner_->size(); ++i) {
-    PutRng(&a, absl::StrCat("rng.test_env.", i), test_runner_->env(i).random_state());
+    a.PutRngState(absl::StrCat("rng.test_env.", i), test_runner_->env(i).random_state());
   }
-  // A finished run has released its buffer: its later checkpoints carry none.
-  const bool replay = config_.checkpoint.include_replay && buffer_ != nullptr;
-  a.PutInt("replay.included", replay ? 1 : 0);
-  if (replay) buffer_->Save("replay", &a);
   const fs::path dir = fs::path(run_dir_) / "checkpoints";
   const std::string path = (dir / absl::StrCat(t_env, ".ckpt")).string();
   RETURN_IF_ERROR(a.WriteFile(path));
@@ -119,18 +108,6 @@ absl::StatusOr<int64_t> Run::WriteCheckpoint() {
   return t_env;
 }
 
-absl::Status Run::EnsureBuffer() {
-  if (buffer_ != nullptr) return absl::OkStatus();
-  try {
-    buffer_ = std::make_unique<ReplayBuffer>(config_.learner.buffer_size, spec_);
-  } catch (const std::bad_alloc&) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "out of memory for the replay buffer (",
-        ReplayBuffer::Bytes(config_.learner.buffer_size, spec_) >> 20, " MiB)"));
-  }
-  return absl::OkStatus();
-}
-
 absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
   ASSIGN_OR_RETURN(nn::TensorArchive a, nn::TensorArchive::ReadFile(path));
   ASSIGN_OR_RETURN(int64_t format, a.GetInt("format"));
@@ -138,12 +115,12 @@ absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
     return absl::DataLossError(
         absl::StrCat(path, ": checkpoint format ", format, ", expected ", kCheckpointFormat));
   }
-  RETURN_IF_ERROR(learner_->Load(a));
+  // load_replay false skips stored data (the algorithm refills it: design 6).
+  RETURN_IF_ERROR(algorithm_->Load(a, load_replay));
   ASSIGN_OR_RETURN(int64_t t_env, a.GetInt("t_env"));
   ASSIGN_OR_RETURN(int64_t episode, a.GetInt("episode"));
   ASSIGN_OR_RETURN(int64_t phase, a.GetInt("phase"));
   ASSIGN_OR_RETURN(int64_t manual, a.GetInt("phase_manual"));
-  ASSIGN_OR_RETURN(last_target_update_episode_, a.GetInt("last_target_update_episode"));
   ASSIGN_OR_RETURN(last_test_t_, a.GetInt("last_test_t"));
   ASSIGN_OR_RETURN(last_log_t_, a.GetInt("last_log_t"));
   ASSIGN_OR_RETURN(int64_t tested, a.GetInt("tested_once"));
@@ -159,7 +136,7 @@ absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
   ASSIGN_OR_RETURN(window_.t_env_start, a.GetInt("window.t_env_start"));
   ASSIGN_OR_RETURN(window_.return_sum, a.GetDouble("window.return_sum"));
   ASSIGN_OR_RETURN(window_.length_sum, a.GetDouble("window.length_sum"));
-  const std::vector<LearnerMetric>& metrics = learner_->metrics();
+  const std::vector<LearnerMetric>& metrics = algorithm_->metrics();
   window_.learner_sums.assign(metrics.size(), 0.0);
   for (size_t k = 0; k < metrics.size(); ++k) {
     ASSIGN_OR_RETURN(window_.learner_sums[k], a.GetDouble(metrics[k].window_entry));
@@ -171,26 +148,15 @@ absl::Status Run::LoadCheckpoint(const std::string& path, bool load_replay) {
     const std::string indexed = name.substr(std::string(kWindowTestPrefix).size());
     window_.test.Set(indexed.substr(indexed.find('.') + 1), value);  // in index order
   }
-  ASSIGN_OR_RETURN(auto sample, GetRng(a, "rng.sample"));
-  ASSIGN_OR_RETURN(auto explore, GetRng(a, "rng.explore"));
-  ASSIGN_OR_RETURN(auto test, GetRng(a, "rng.test"));
-  sample_rng_.set_state(sample);
-  explore_rng_.set_state(explore);
+  ASSIGN_OR_RETURN(auto test, a.GetRngState("rng.test"));
   test_rng_.set_state(test);
   for (int i = 0; i < runner_->size(); ++i) {
-    ASSIGN_OR_RETURN(auto s, GetRng(a, absl::StrCat("rng.env.", i)));
+    ASSIGN_OR_RETURN(auto s, a.GetRngState(absl::StrCat("rng.env.", i)));
     runner_->env(i).set_random_state(s);
   }
   for (int i = 0; i < test_runner_->size(); ++i) {
-    ASSIGN_OR_RETURN(auto s, GetRng(a, absl::StrCat("rng.test_env.", i)));
+    ASSIGN_OR_RETURN(auto s, a.GetRngState(absl::StrCat("rng.test_env.", i)));
     test_runner_->env(i).set_random_state(s);
-  }
-  // Without the replay buffer the run refills it and continues statistically (design 6).
-  buffer_.reset();
-  ASSIGN_OR_RETURN(int64_t replay, a.GetInt("replay.included"));
-  if (replay != 0 && load_replay) {
-    RETURN_IF_ERROR(EnsureBuffer());
-    RETURN_IF_ERROR(buffer_->Load("replay", a));
   }
   last_checkpoint_t_ = t_env;
   {

@@ -11,6 +11,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
 #include "absl/synchronization/mutex.h"
+#include "core/algorithms/algorithm.h"
 #include "core/mixers/registry.h"
 #include "core/util/logging.h"
 #include "core/util/status_macros.h"
@@ -166,6 +167,22 @@ Field EnumField(std::string path, const EnumNames<E>& names, Member member) {
           }};
 }
 
+// A name a registry must know (mixer.name, learner.name): INVALID_ARGUMENT lists the known ones.
+template <typename Member>
+Field RegisteredNameField(std::string path, std::string what, Member member,
+                          bool (*known)(absl::string_view), std::string (*known_names)()) {
+  return {path, [member](const RunConfig& c) { return Json(member(c)); },
+          [path, what, member, known, known_names](RunConfig& c,
+                                                   absl::string_view v) -> absl::Status {
+            if (!known(v)) {
+              return absl::InvalidArgumentError(absl::StrCat(
+                  path, ": '", v, "' is not a registered ", what, " (", known_names(), ")"));
+            }
+            member(c) = std::string(v);
+            return absl::OkStatus();
+          }};
+}
+
 #define CADP_M(expr) \
   [](auto& c) -> auto& { return c.expr; }
 
@@ -187,16 +204,13 @@ const std::vector<Field>& Fields() {
       BoolField("agent.input_agent_id", CADP_M(agent.input_agent_id)),
       BoolField("agent.mask_dead_agents", CADP_M(agent.mask_dead_agents)),
       // The mixer's own fields are the registry's (mixer.<mixer>.<field>, SetRunConfigField).
-      {"mixer.name", [](const RunConfig& c) { return Json(c.mixer.name); },
-       [](RunConfig& c, absl::string_view v) -> absl::Status {
-         if (FindMixerType(v) == nullptr) {
-           return absl::InvalidArgumentError(absl::StrCat("mixer.name: '", v,
-                                                          "' is not a registered mixer (",
-                                                          KnownMixerNames(), ")"));
-         }
-         c.mixer.name = std::string(v);
-         return absl::OkStatus();
-       }},
+      RegisteredNameField("mixer.name", "mixer", CADP_M(mixer.name),
+                          [](absl::string_view v) { return FindMixerType(v) != nullptr; },
+                          KnownMixerNames),
+      // The algorithm by its registered name (core/algorithms/algorithm.h).
+      RegisteredNameField("learner.name", "algorithm", CADP_M(learner.name),
+                          [](absl::string_view v) { return FindAlgorithmType(v) != nullptr; },
+                          KnownAlgorithmNames),
       EnumField("learner.optimizer", kOptimizers, CADP_M(learner.optimizer)),
       DoubleField("learner.lr", CADP_M(learner.lr)),
       DoubleField("learner.gamma", CADP_M(learner.gamma)),
@@ -416,6 +430,10 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
   if (c.agent.attention_heads < 1) return bad("agent.attention_heads", "must be positive");
   if (c.agent.attention_embed_dim < 1) return bad("agent.attention_embed_dim", "must be positive");
   RETURN_IF_ERROR(ValidateMixerFields(c.mixer));  // the registered ranges; the environment later
+  if (FindAlgorithmType(c.learner.name) == nullptr) {
+    return bad("learner.name", absl::StrCat("'", c.learner.name, "' is not a registered algorithm (",
+                                            KnownAlgorithmNames(), ")"));
+  }
   if (c.learner.lr <= 0) return bad("learner.lr", "must be positive");
   if (c.learner.gamma < 0 || c.learner.gamma > 1) return bad("learner.gamma", "must be in [0, 1]");
   if (c.learner.batch_size < 1) return bad("learner.batch_size", "must be positive");

@@ -26,15 +26,10 @@
 #include "core/agents/agent_config.h"
 #include "core/learners/learner_config.h"
 #include "core/mixers/mixer_config.h"
+#include "core/rollout/exploration.h"
 #include "core/util/json.h"
 
 namespace cadp {
-
-struct ExplorationConfig {
-  double epsilon_start = 1.0;
-  double epsilon_finish = 0.05;
-  int64_t epsilon_anneal_t_env = 50000;
-};
 
 struct EvaluationConfig {
   int64_t test_interval = 10000;  // env steps between evaluations

@@ -34,6 +34,16 @@ TEST(RunConfigTest, BadOverridesNameTheField) {
   EXPECT_NE(st.message().find("agent.hidden_dim"), std::string::npos);
   st = ApplyRunConfigOverride(&c, "mixer.name=qtran");
   EXPECT_NE(st.message().find("qplex"), std::string::npos) << st;  // lists the registered ones
+  st = ApplyRunConfigOverride(&c, "learner.name=ppo");
+  EXPECT_NE(st.message().find("learner.name"), std::string::npos) << st;
+  EXPECT_NE(st.message().find("q_learner"), std::string::npos) << st;
+  EXPECT_TRUE(ApplyRunConfigOverride(&c, "learner.name=q_learner").ok());
+  {
+    RunConfig unknown;
+    unknown.scenario = "combat/3m";
+    unknown.learner.name = "ppo";  // set in code, past the override's check
+    EXPECT_NE(ValidateRunConfig(unknown).message().find("learner.name"), std::string::npos);
+  }
   st = ApplyRunConfigOverride(&c, "mixer.qplex.num_kernels=3");
   EXPECT_NE(st.message().find("num_kernel"), std::string::npos) << st;
   EXPECT_EQ(ApplyRunConfigOverride(&c, "no_equals_sign").code(),

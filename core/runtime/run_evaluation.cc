@@ -18,12 +18,9 @@
 #include "absl/strings/strip.h"
 #include "core/envs/episode_batch.h"
 #include "core/envs/registry.h"
-#include "core/learners/q_learner.h"
 #include "core/mixers/registry.h"
 #include "core/nn/serialize.h"
-#include "core/runtime/episode_runner.h"
-#include "core/runtime/epsilon_schedule.h"
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/episode_runner.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
 #include "core/runtime/run_internal.h"
@@ -93,14 +90,11 @@ absl::Status Run::EvaluateAndLog(bool evaluate, bool force_log) {
   if (!force_log && t_env - last_log_t_ < config_.log_interval_t_env) return absl::OkStatus();
   if (force_log && t_env == last_log_t_) return absl::OkStatus();  // nothing new
   last_log_t_ = t_env;
-  const EpsilonSchedule schedule(config_.exploration.epsilon_start,
-                                 config_.exploration.epsilon_finish,
-                                 config_.exploration.epsilon_anneal_t_env);
   const double seconds = std::max(1e-9, absl::ToDoubleSeconds(absl::Now() - window_.start));
   Json record = Json::Object({{"t_env", t_env},
                               {"episode", episode},
-                              {"phase", phase == Phase::kPruning ? "pruning" : "advising"},
-                              {"epsilon", schedule.At(t_env)}});
+                              {"phase", phase == Phase::kPruning ? "pruning" : "advising"}});
+  for (const auto& [key, value] : algorithm_->CollectionFields(t_env)) record.Set(key, value);
   if (window_.episodes > 0) {
     record.Set("train_return_mean", window_.return_sum / window_.episodes);
     record.Set("train_battle_won_mean", static_cast<double>(window_.wins) / window_.episodes);
@@ -108,7 +102,7 @@ absl::Status Run::EvaluateAndLog(bool evaluate, bool force_log) {
   }
   if (window_.learner_steps > 0) {
     const double n = window_.learner_steps;
-    const std::vector<LearnerMetric>& metrics = learner_->metrics();
+    const std::vector<LearnerMetric>& metrics = algorithm_->metrics();
     for (size_t k = 0; k < metrics.size() && k < window_.learner_sums.size(); ++k) {
       record.Set(metrics[k].key, window_.learner_sums[k] / n);
     }

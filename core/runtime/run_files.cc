@@ -21,9 +21,9 @@
 #include "core/learners/q_learner.h"
 #include "core/mixers/registry.h"
 #include "core/nn/serialize.h"
-#include "core/runtime/episode_runner.h"
-#include "core/runtime/epsilon_schedule.h"
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/episode_runner.h"
+#include "core/rollout/exploration.h"
+#include "core/rollout/replay_buffer.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
 #include "core/runtime/run_internal.h"
@@ -93,19 +93,6 @@ absl::StatusOr<RunState> ParseRunState(const std::string& name) {
     if (name == RunStateName(s)) return s;
   }
   return absl::DataLossError(absl::StrCat("unknown run state '", name, "' in status.json"));
-}
-
-void PutRng(nn::TensorArchive* a, const std::string& name, const Rng::State& s) {
-  for (int i = 0; i < 4; ++i) a->PutInt(absl::StrCat(name, ".", i), static_cast<int64_t>(s[i]));
-}
-
-absl::StatusOr<Rng::State> GetRng(const nn::TensorArchive& a, const std::string& name) {
-  Rng::State s;
-  for (int i = 0; i < 4; ++i) {
-    ASSIGN_OR_RETURN(int64_t v, a.GetInt(absl::StrCat(name, ".", i)));
-    s[i] = static_cast<uint64_t>(v);
-  }
-  return s;
 }
 
 std::string NowRfc3339() {

@@ -41,8 +41,6 @@ std::optional<RunEvent::Kind> ParseEventKind(const std::string& name);
 absl::Status WriteText(const fs::path& path, const std::string& text);
 absl::StatusOr<std::string> ReadText(const fs::path& path);
 absl::StatusOr<RunState> ParseRunState(const std::string& name);
-void PutRng(nn::TensorArchive* a, const std::string& name, const Rng::State& s);
-absl::StatusOr<Rng::State> GetRng(const nn::TensorArchive& a, const std::string& name);
 std::string NowRfc3339();
 absl::StatusOr<std::vector<std::unique_ptr<Environment>>> MakeEnvs(const RunConfig& c, int count,
                                                                    uint64_t seed);

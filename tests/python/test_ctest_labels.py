@@ -11,7 +11,8 @@ from conftest import BIN_DIR, ROOT
 
 BUILD = os.path.dirname(BIN_DIR)
 LABELS = ["unit", "learning", "gradcheck", "oracle", "behaviour", "nn", "agents", "mixers", "learners",
-          "runtime", "envs", "server", "api", "client", "util"]
+          "runtime", "envs", "server", "api", "client", "util", "rollout",
+          "algorithms"]
 
 
 def selected(*args):

@@ -16,7 +16,9 @@ ALLOWED = {
     "agents": {"nn", "envs", "util"},
     "mixers": {"nn", "envs", "util"},
     "learners": {"agents", "mixers", "nn", "envs", "util"},
-    "runtime": {"learners", "agents", "mixers", "nn", "envs", "util"},
+    "rollout": {"agents", "nn", "envs", "util"},
+    "algorithms": {"learners", "rollout", "agents", "mixers", "nn", "envs", "util"},
+    "runtime": {"algorithms", "rollout", "learners", "agents", "mixers", "nn", "envs", "util"},
 }
 FORBIDDEN_IN_CORE = re.compile(r'#include\s*[<"](grpc|grpcpp|google/protobuf|cadp/v1/|[^">]*\.pb\.h)')
 INCLUDE = re.compile(r'#include\s*"core/([a-z_]+)/')

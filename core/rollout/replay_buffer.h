@@ -14,8 +14,8 @@
 //   ... the runner fills episode, then:
 //   buffer.Insert(episode, length);
 //   if (buffer.CanSample(32)) buffer.Sample(32, rng, &batch);
-#ifndef CADP_CORE_RUNTIME_REPLAY_BUFFER_H_
-#define CADP_CORE_RUNTIME_REPLAY_BUFFER_H_
+#ifndef CADP_CORE_ROLLOUT_REPLAY_BUFFER_H_
+#define CADP_CORE_ROLLOUT_REPLAY_BUFFER_H_
 
 #include <cstdint>
 #include <vector>
@@ -75,4 +75,4 @@ class ReplayBuffer {
 
 }  // namespace cadp
 
-#endif  // CADP_CORE_RUNTIME_REPLAY_BUFFER_H_
+#endif  // CADP_CORE_ROLLOUT_REPLAY_BUFFER_H_

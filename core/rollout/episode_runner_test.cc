@@ -1,11 +1,11 @@
-#include "core/runtime/episode_runner.h"
+#include "core/rollout/episode_runner.h"
 
 #include <memory>
 #include <vector>
 
 #include "core/agents/policy.h"
 #include "core/envs/registry.h"
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/replay_buffer.h"
 #include "gtest/gtest.h"
 
 namespace cadp {

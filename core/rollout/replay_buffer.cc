@@ -1,4 +1,4 @@
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/replay_buffer.h"
 
 #include <algorithm>
 #include <cstring>

@@ -1,8 +1,8 @@
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/replay_buffer.h"
 
 #include <set>
 
-#include "core/runtime/epsilon_schedule.h"
+#include "core/rollout/exploration.h"
 #include "gtest/gtest.h"
 
 namespace cadp {

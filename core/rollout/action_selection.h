@@ -2,8 +2,8 @@
 // with probability epsilon a uniformly random available action, else the available action with
 // the highest Q-value (the first on ties). The runner and the PolicyService both act with it, so
 // acting through the server and training choose actions the same way.
-#ifndef CADP_CORE_RUNTIME_ACTION_SELECTION_H_
-#define CADP_CORE_RUNTIME_ACTION_SELECTION_H_
+#ifndef CADP_CORE_ROLLOUT_ACTION_SELECTION_H_
+#define CADP_CORE_ROLLOUT_ACTION_SELECTION_H_
 
 #include <cstdint>
 
@@ -34,4 +34,4 @@ inline int32_t SelectAction(const float* q, const uint8_t* mask, int n_actions, 
 
 }  // namespace cadp
 
-#endif  // CADP_CORE_RUNTIME_ACTION_SELECTION_H_
+#endif  // CADP_CORE_ROLLOUT_ACTION_SELECTION_H_

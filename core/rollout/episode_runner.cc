@@ -1,9 +1,9 @@
-#include "core/runtime/episode_runner.h"
+#include "core/rollout/episode_runner.h"
 
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
-#include "core/runtime/action_selection.h"
+#include "core/rollout/action_selection.h"
 #include "core/util/logging.h"
 
 namespace cadp {

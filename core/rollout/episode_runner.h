@@ -13,8 +13,8 @@
 //   EpisodeRunner runner(std::move(envs));
 //   ASSIGN_OR_RETURN(auto episodes, runner.Run(*policy, ExecutionMode::kCentralized, 0.05, rng,
 //                                              &records));
-#ifndef CADP_CORE_RUNTIME_EPISODE_RUNNER_H_
-#define CADP_CORE_RUNTIME_EPISODE_RUNNER_H_
+#ifndef CADP_CORE_ROLLOUT_EPISODE_RUNNER_H_
+#define CADP_CORE_ROLLOUT_EPISODE_RUNNER_H_
 
 #include <memory>
 #include <vector>
@@ -71,4 +71,4 @@ class EpisodeRunner {
 
 }  // namespace cadp
 
-#endif  // CADP_CORE_RUNTIME_EPISODE_RUNNER_H_
+#endif  // CADP_CORE_ROLLOUT_EPISODE_RUNNER_H_

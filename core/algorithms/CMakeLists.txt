@@ -1,0 +1,17 @@
+# core/algorithms: the Algorithm seam between a Run and a training algorithm, its registry, and
+# the algorithms (the Q-learner family). Each algorithm registers itself from its own file, which
+# nothing else references, so consumers link the archive whole (cadp_algorithms is that
+# interface over cadp_algorithms_objects).
+add_library(cadp_algorithms_objects STATIC algorithm.cc q_learning.cc)
+target_link_libraries(cadp_algorithms_objects PUBLIC cadp_learners cadp_rollout cadp_mixers
+                      cadp_agents cadp_envs cadp_nn cadp_util absl::status absl::statusor
+                      absl::strings)
+cadp_warnings(cadp_algorithms_objects)
+add_library(cadp_algorithms INTERFACE)
+target_link_libraries(cadp_algorithms INTERFACE
+                      "$<LINK_LIBRARY:WHOLE_ARCHIVE,cadp_algorithms_objects>")
+
+if(CADP_BUILD_TESTS)
+  cadp_test(NAME algorithms_test SOURCES algorithm_test.cc LIBS cadp_algorithms
+            LABELS algorithms)
+endif()
