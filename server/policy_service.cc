@@ -107,7 +107,24 @@ grpc::ServerUnaryReactor* PolicyServiceImpl::Act(grpc::CallbackServerContext* ct
                             request->has_avail_actions() ? &request->avail_actions() : nullptr));
     d.input.reset = request->reset();
     d.input.epsilon = request->epsilon();
+    switch (request->action_selection()) {
+      case v1::ACTION_SELECTION_UNSPECIFIED:
+        break;
+      case v1::ACTION_SELECTION_EPSILON_GREEDY:
+        d.input.selection = ActionSelection::kEpsilonGreedy;
+        break;
+      case v1::ACTION_SELECTION_GREEDY:
+        d.input.selection = ActionSelection::kGreedy;
+        break;
+      case v1::ACTION_SELECTION_SAMPLE:
+        d.input.selection = ActionSelection::kSample;
+        break;
+      default:
+        return absl::InvalidArgumentError(
+            absl::StrCat("action_selection: unknown value ", request->action_selection()));
+    }
     d.input.return_q_values = request->return_q_values();
+    d.input.return_action_probs = request->return_action_probs();
     d.input.return_confidence = request->return_attention();
     absl::StatusOr<ActOutput> acted = sessions_.Act(*d.policy, d.input);
     if (!acted.ok()) return NameFlags(acted.status());
@@ -117,6 +134,10 @@ grpc::ServerUnaryReactor* PolicyServiceImpl::Act(grpc::CallbackServerContext* ct
     if (request->return_q_values()) {
       EncodeTensor(absl::MakeConstSpan(acted->q_values), {b, n, policy.n_actions()},
                    request->encoding(), response->mutable_q_values());
+    }
+    if (request->return_action_probs()) {
+      EncodeTensor(absl::MakeConstSpan(acted->action_probs), {b, n, policy.n_actions()},
+                   request->encoding(), response->mutable_action_probs());
     }
     if (request->return_attention() && policy.has_attention()) {
       EncodeTensor(absl::MakeConstSpan(acted->confidence), {b, policy.attention_heads(), n, n},

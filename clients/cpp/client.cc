@@ -288,7 +288,9 @@ void SetActOptions(const ActOptions& options, v1::ActRequest* request) {
   request->set_mode(options.mode);
   request->set_epsilon(options.epsilon);
   request->set_step_environments(options.step_environments);
+  request->set_action_selection(options.selection);
   request->set_return_q_values(options.return_q_values);
+  request->set_return_action_probs(options.return_action_probs);
   request->set_return_attention(options.return_attention);
 }
 
@@ -318,6 +320,16 @@ absl::StatusOr<ActResult> DecodeAct(const v1::ActResponse& response, bool steppe
     out.n_agents = static_cast<int>(q.shape(1));
     out.n_actions = static_cast<int>(q.shape(2));
     ASSIGN_OR_RETURN(out.q_values, DecodeFloatTensor(q, {-1, -1, -1}, "q_values"));
+  }
+  if (response.has_action_probs()) {
+    const v1::Tensor& p = response.action_probs();
+    if (p.shape_size() != 3) {
+      return absl::InternalError("server sent action_probs that are not 3-D");
+    }
+    out.envs = static_cast<int>(p.shape(0));
+    out.n_agents = static_cast<int>(p.shape(1));
+    out.n_actions = static_cast<int>(p.shape(2));
+    ASSIGN_OR_RETURN(out.action_probs, DecodeFloatTensor(p, {-1, -1, -1}, "action_probs"));
   }
   if (response.has_attention()) {
     ASSIGN_OR_RETURN(Attention att, DecodeAttention(response.attention()));

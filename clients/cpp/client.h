@@ -68,11 +68,14 @@ struct CreatedEnvironments {
 struct ActOptions {
   // CENTRALIZED = CADP(C), DECENTRALIZED = CADP(D) (UNSPECIFIED acts decentralized).
   v1::ExecutionMode mode = v1::EXECUTION_MODE_DECENTRALIZED;
+  // UNSPECIFIED: epsilon-greedy (with epsilon) for Q-values, sampling for logits.
+  v1::ActionSelection selection = v1::ACTION_SELECTION_UNSPECIFIED;
   // Probability of a uniformly random available action per agent (0 = greedy).
   float epsilon = 0.0f;
   // With environment ids: step the environments with the chosen actions in the same call.
   bool step_environments = false;
   bool return_q_values = false;
+  bool return_action_probs = false;  // the distribution the actions were drawn from
   bool return_attention = false;
 };
 
@@ -81,6 +84,7 @@ struct ActResult {
   int envs = 0, n_agents = 0, n_actions = 0, heads = 0;
   std::vector<int32_t> actions;  // [B * N], env-major
   std::vector<float> q_values;   // [B, N, n_actions] when requested, else empty
+  std::vector<float> action_probs;  // [B, N, n_actions] when requested, else empty
   std::vector<float> attention;  // [B, heads, N, N] when requested (CADP agents), else empty
   bool stepped = false;          // `batch` holds the environments after the step
   EnvBatch batch;

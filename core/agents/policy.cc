@@ -40,12 +40,13 @@ void ReluInPlace(MatrixF* m) { *m = m->cwiseMax(0.0f); }
 }  // namespace
 
 Policy::Policy(const AgentConfig& config, const AgentInputLayout& layout,
-               std::vector<NamedTensor> tensors)
-    : config_(config), layout_(layout), tensors_(std::move(tensors)) {}
+               std::vector<NamedTensor> tensors, ActionOutput output)
+    : config_(config), layout_(layout), tensors_(std::move(tensors)), output_(output) {}
 
 absl::StatusOr<std::shared_ptr<const Policy>> Policy::Create(const AgentConfig& config,
                                                              const AgentInputLayout& layout,
-                                                             std::vector<NamedTensor> tensors) {
+                                                             std::vector<NamedTensor> tensors,
+                                                             ActionOutput output) {
   RETURN_IF_ERROR(ValidateAgentConfig(config, layout.n_agents, layout.n_actions, layout.obs_size));
   // The expected names and shapes are those of a network of this configuration.
   Rng rng(0);
@@ -67,7 +68,7 @@ absl::StatusOr<std::shared_ptr<const Policy>> Policy::Create(const AgentConfig& 
     }
     ordered.push_back(std::move(t));
   }
-  std::shared_ptr<Policy> policy(new Policy(config, layout, std::move(ordered)));
+  std::shared_ptr<Policy> policy(new Policy(config, layout, std::move(ordered), output));
   RETURN_IF_ERROR(policy->Bind());
   return std::shared_ptr<const Policy>(std::move(policy));
 }
@@ -90,9 +91,9 @@ std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<T>& params) {
 }
 
 template <typename T>
-std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<T>& network) {
-  auto policy =
-      Create(network.config(), network.layout(), ToNamedTensors(network.NamedParameters()));
+std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<T>& network, ActionOutput output) {
+  auto policy = Create(network.config(), network.layout(),
+                       ToNamedTensors(network.NamedParameters()), output);
   CADP_CHECK(policy.ok()) << policy.status();
   return *std::move(policy);
 }
@@ -299,7 +300,7 @@ std::vector<NamedTensor> Policy::ExportDecentralized() const {
 
 template std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<float>&);
 template std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<double>&);
-template std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<float>&);
-template std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<double>&);
+template std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<float>&, ActionOutput);
+template std::shared_ptr<const Policy> Policy::FromNetwork(AgentNetwork<double>&, ActionOutput);
 
 }  // namespace cadp

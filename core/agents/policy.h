@@ -44,16 +44,23 @@ struct NamedTensor {
 template <typename T>
 std::vector<NamedTensor> ToNamedTensors(const nn::ParameterList<T>& params);
 
+// What a policy's per-action outputs are: Q-values (the value-based agents: IQL, VDN, QMIX,
+// QPLEX) or the logits of a stochastic policy (policy-gradient actors). Acting picks the default
+// action selection from it (epsilon-greedy on values, sampling from logits), and the Act reply
+// returns values as q_values, while action_probs holds the selection's distribution for both.
+enum class ActionOutput { kValues, kLogits };
+
 class Policy {
  public:
   // From an agent's full parameter list (every name of AgentNetwork::AppendParameters with its
   // shape; INVALID_ARGUMENT naming the first missing or mis-shaped tensor).
-  static absl::StatusOr<std::shared_ptr<const Policy>> Create(const AgentConfig& config,
-                                                              const AgentInputLayout& layout,
-                                                              std::vector<NamedTensor> tensors);
+  static absl::StatusOr<std::shared_ptr<const Policy>> Create(
+      const AgentConfig& config, const AgentInputLayout& layout, std::vector<NamedTensor> tensors,
+      ActionOutput output = ActionOutput::kValues);
   // From a network's current weights (values copied, converted to float).
   template <typename T>
-  static std::shared_ptr<const Policy> FromNetwork(AgentNetwork<T>& network);
+  static std::shared_ptr<const Policy> FromNetwork(AgentNetwork<T>& network,
+                                                   ActionOutput output = ActionOutput::kValues);
 
   Policy(const Policy&) = delete;
   Policy& operator=(const Policy&) = delete;
@@ -72,6 +79,8 @@ class Policy {
                     absl::Span<float> confidence_out,
                     absl::Span<const uint8_t> avail_actions = {}) const;
 
+  // What q_out holds: Q-values, or logits (the network's last layer is then the policy head).
+  ActionOutput output() const { return output_; }
   int n_agents() const { return layout_.n_agents; }
   int n_actions() const { return layout_.n_actions; }
   int obs_size() const { return layout_.obs_size; }
@@ -95,12 +104,13 @@ class Policy {
   };
 
   Policy(const AgentConfig& config, const AgentInputLayout& layout,
-         std::vector<NamedTensor> tensors);
+         std::vector<NamedTensor> tensors, ActionOutput output);
   absl::Status Bind();
 
   AgentConfig config_;
   AgentInputLayout layout_;
   std::vector<NamedTensor> tensors_;
+  ActionOutput output_ = ActionOutput::kValues;
   Layer fc1_, fc2_, fc_inter_, fc_last0_, fc_last2_, toq_, tok_, tov_;
   nn::MatrixF w_ih_, w_hh_, b_ih_, b_hh_;
 };

@@ -8,7 +8,7 @@ cadp_warnings(cadp_rollout)
 
 if(CADP_BUILD_TESTS)
   cadp_test(NAME rollout_test
-            SOURCES replay_buffer_test.cc episode_runner_test.cc
+            SOURCES replay_buffer_test.cc episode_runner_test.cc action_selection_test.cc
             LIBS cadp_rollout
             LABELS rollout)
 endif()

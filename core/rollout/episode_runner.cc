@@ -14,7 +14,8 @@ EpisodeRunner::EpisodeRunner(std::vector<std::unique_ptr<Environment>> envs)
 }
 
 absl::StatusOr<std::vector<EpisodeSummary>> EpisodeRunner::Run(const Policy& policy,
-                                                               ExecutionMode mode, double epsilon,
+                                                               ExecutionMode mode,
+                                                               const ActionSelector& selector,
                                                                Rng& rng,
                                                                std::vector<EpisodeBatch>* records,
                                                                std::vector<EpisodeTrace>* traces) {
@@ -57,7 +58,7 @@ absl::StatusOr<std::vector<EpisodeSummary>> EpisodeRunner::Run(const Policy& pol
       if (!running[e]) continue;
       for (size_t i = 0; i < n; ++i) {
         actions_[e * n + i] =
-            SelectAction(&q_[(e * n + i) * a], &avail_[(e * n + i) * a], a, epsilon, rng);
+            selector.Select(&q_[(e * n + i) * a], &avail_[(e * n + i) * a], a, rng);
       }
       Environment& env = *envs_[e];
       if (records != nullptr) {

@@ -2,8 +2,9 @@
 // (PyMARL's episode/parallel runner, design section 2 and cadp-reference section 3.5).
 //
 // Every step the runner builds the agents' inputs from the environments, runs one batched
-// Policy::Step over all k environments, picks actions epsilon-greedily over avail_actions (a
-// uniformly random available action with probability epsilon, else the greedy one), and steps the
+// Policy::Step over all k environments, picks actions over avail_actions with an action-selection
+// strategy (epsilon-greedy for the Q-learners: a uniformly random available action with
+// probability epsilon, else the greedy one; sampling for policy-gradient agents), and steps the
 // environments that are still running. Transitions go into one-episode records in the replay
 // buffer's layout (ReplayBuffer::NewEpisode); test episodes pass no records.
 //
@@ -24,6 +25,7 @@
 #include "core/agents/policy.h"
 #include "core/envs/environment.h"
 #include "core/envs/episode_batch.h"
+#include "core/rollout/action_selection.h"
 #include "core/util/rng.h"
 
 namespace cadp {
@@ -56,10 +58,19 @@ class EpisodeRunner {
   // Plays one episode in every environment. `records` (one per environment, from
   // ReplayBuffer::NewEpisode) receive the transitions when given; `traces` receive frames and
   // confidence matrices when given. INTERNAL if an environment rejects a chosen action (a bug).
+  // Actions by `selector` (core/rollout/action_selection.h) over the policy's outputs.
+  absl::StatusOr<std::vector<EpisodeSummary>> Run(const Policy& policy, ExecutionMode mode,
+                                                  const ActionSelector& selector, Rng& rng,
+                                                  std::vector<EpisodeBatch>* records,
+                                                  std::vector<EpisodeTrace>* traces = nullptr);
+  // Epsilon-greedy (epsilon 0: greedy, still drawing one number per agent step as PyMARL's
+  // selector does, so test episodes keep their streams).
   absl::StatusOr<std::vector<EpisodeSummary>> Run(const Policy& policy, ExecutionMode mode,
                                                   double epsilon, Rng& rng,
                                                   std::vector<EpisodeBatch>* records,
-                                                  std::vector<EpisodeTrace>* traces = nullptr);
+                                                  std::vector<EpisodeTrace>* traces = nullptr) {
+    return Run(policy, mode, ActionSelector::EpsilonGreedy(epsilon), rng, records, traces);
+  }
 
  private:
   std::vector<std::unique_ptr<Environment>> envs_;

@@ -140,6 +140,17 @@ absl::StatusOr<ActOutput> ActingSessions::Step(const Policy& policy, const ActIn
   if (!(in.epsilon >= 0 && in.epsilon <= 1)) {  // NaN fails both
     return absl::InvalidArgumentError("epsilon must be in [0, 1]");
   }
+  const ActionSelection selection = in.selection.value_or(
+      policy.output() == ActionOutput::kLogits ? ActionSelection::kSample
+                                               : ActionSelection::kEpsilonGreedy);
+  if (in.epsilon > 0 && selection != ActionSelection::kEpsilonGreedy) {
+    return absl::InvalidArgumentError(
+        "epsilon applies to epsilon-greedy action selection only");
+  }
+  if (in.return_q_values && policy.output() != ActionOutput::kValues) {
+    return absl::FailedPreconditionError(
+        "this run's policy outputs logits, not Q-values; ask for action_probs");
+  }
   const bool has_envs = !in.env_ids.empty(), has_session = !in.session_id.empty();
   if (has_envs == has_session) {
     return absl::InvalidArgumentError(
@@ -257,12 +268,21 @@ absl::StatusOr<ActOutput> ActingSessions::Step(const Policy& policy, const ActIn
   if (!advance) return out;
 
   out.actions.resize(rows);
+  const ActionSelector selector{selection, in.epsilon};
   {
     absl::MutexLock lock(&rng_mu_);
+    // Greedy requests draw nothing from the shared stream (epsilon-greedy at 0 draws, unused).
+    const bool draws = selector.draws() &&
+                       !(selection == ActionSelection::kEpsilonGreedy && in.epsilon == 0);
+    Rng none(0);
     for (size_t r = 0; r < rows; ++r) {
-      Rng none(0);  // greedy requests draw nothing from the shared stream
-      out.actions[r] =
-          SelectAction(&q[r * a], &avail[r * a], a, in.epsilon, in.epsilon > 0 ? rng_ : none);
+      out.actions[r] = selector.Select(&q[r * a], &avail[r * a], a, draws ? rng_ : none);
+    }
+  }
+  if (in.return_action_probs) {
+    out.action_probs.resize(rows * a);
+    for (size_t r = 0; r < rows; ++r) {
+      selector.Probabilities(&q[r * a], &avail[r * a], a, &out.action_probs[r * a]);
     }
   }
   for (size_t i = 0; i < states.size(); ++i) {

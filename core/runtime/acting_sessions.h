@@ -12,8 +12,10 @@
 //     (NOT_FOUND afterwards); at most `max_sessions` are open at once (RESOURCE_EXHAUSTED for a
 //     new one beyond).
 // Environment states go when Sweep's `gone` says their environment or run no longer exists.
-// Actions are chosen as the runner chooses them (SelectAction: epsilon-greedy over the available
-// actions), with one exploration stream shared by all callers; greedy calls draw nothing from it.
+// Actions are chosen as the runner chooses them (core/rollout/action_selection.h: epsilon-greedy,
+// greedy or sampling over the available actions; by default epsilon-greedy for a policy of
+// Q-values and sampling for one of logits), with one exploration stream shared by all callers;
+// greedy calls (epsilon-greedy at 0 included) draw nothing from it.
 //
 // Plain C++: observations arrive decoded, and nothing here knows the wire format.
 //
@@ -39,6 +41,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -46,6 +49,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "core/agents/policy.h"
+#include "core/rollout/action_selection.h"
 #include "core/util/rng.h"
 
 namespace cadp {
@@ -63,8 +67,11 @@ struct ActInput {
   bool reset = false;  // sessions only: new episodes with zero state; opens the session
   std::vector<float> observations;     // [B, N, obs_size]
   std::vector<uint8_t> avail_actions;  // [B, N, n_actions], 1 = available; empty: all available
-  double epsilon = 0;                  // in [0, 1]
-  bool return_q_values = false;
+  // The strategy; unset: epsilon-greedy (with `epsilon`) for Q-values, sampling for logits.
+  std::optional<ActionSelection> selection;
+  double epsilon = 0;  // in [0, 1]; epsilon-greedy only
+  bool return_q_values = false;      // a policy of Q-values only
+  bool return_action_probs = false;  // the distribution the actions were drawn from
   bool return_confidence = false;  // CADP agents only; ignored for others
 };
 
@@ -72,6 +79,7 @@ struct ActOutput {
   int batch = 0;                  // B
   std::vector<int32_t> actions;   // [B, N]; empty from Attention
   std::vector<float> q_values;    // [B, N, n_actions], with return_q_values
+  std::vector<float> action_probs;  // [B, N, n_actions], with return_action_probs
   std::vector<float> confidence;  // [B, heads, N, N] (the paper's c_ij), when asked
 };
 
@@ -92,7 +100,8 @@ class ActingSessions {
   // One step with `policy` (the run's current snapshot): Q-values for the observations from the
   // kept recurrent state, epsilon-greedy actions, and the state advanced by this step.
   // INVALID_ARGUMENT for malformed input (observations not [B, N, O] for this policy, a row of
-  // avail_actions with no action, epsilon outside [0, 1], both or neither of env_ids and
+  // avail_actions with no action, epsilon outside [0, 1] or given to another strategy than
+  // epsilon-greedy, return_q_values for a policy of logits, both or neither of env_ids and
   // session_id, reset with env_ids, a duplicate env id, a session held for another B without
   // reset); FAILED_PRECONDITION for centralized mode on a non-CADP agent; NOT_FOUND for an unknown
   // or expired session without reset; RESOURCE_EXHAUSTED for a new session past max_sessions.

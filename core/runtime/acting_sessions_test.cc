@@ -314,6 +314,72 @@ TEST(ActingSessionsTest, ActionsRespectTheMaskAndEpsilon) {
   }
 }
 
+// The strategies: greedy and epsilon-greedy pick what the selector does from the Q-values; the
+// distribution comes back as action_probs (rows sum to 1, 0 off the mask); a policy of logits
+// samples by default and has no Q-values to return; epsilon belongs to epsilon-greedy only.
+TEST(ActingSessionsTest, SelectionStrategiesAndActionProbabilities) {
+  auto values = MakePolicy(AgentKind::kRnn);
+  FakeClock clock;
+  ActingSessions sessions(Options(&clock));
+  const int b = 2, rows = b * kAgents;
+  ActInput in = SessionInput("s", Observations(b, 0), true);
+  in.avail_actions.assign(rows * kActions, 1);
+  for (int row = 0; row < rows; ++row) in.avail_actions[row * kActions + row % kActions] = 0;
+  in.return_action_probs = true;
+  in.selection = ActionSelection::kGreedy;
+  auto greedy = sessions.Act(*values, in);
+  ASSERT_TRUE(greedy.ok()) << greedy.status();
+  ASSERT_EQ(greedy->action_probs.size(), static_cast<size_t>(rows * kActions));
+  for (int row = 0; row < rows; ++row) {
+    const float* q = &greedy->q_values[row * kActions];
+    const float* p = &greedy->action_probs[row * kActions];
+    EXPECT_EQ(greedy->actions[row], GreedyAction(q, &in.avail_actions[row * kActions], kActions));
+    EXPECT_EQ(p[greedy->actions[row]], 1.0f);
+    EXPECT_EQ(p[row % kActions], 0.0f);
+  }
+
+  in.reset = true;
+  in.selection = ActionSelection::kSample;
+  auto sampled = sessions.Act(*values, in);
+  ASSERT_TRUE(sampled.ok()) << sampled.status();
+  for (int row = 0; row < rows; ++row) {
+    const float* q = &sampled->q_values[row * kActions];
+    const float* p = &sampled->action_probs[row * kActions];
+    double sum = 0, z = 0;
+    for (int j = 0; j < kActions; ++j) {
+      sum += p[j];
+      if (j != row % kActions) z += std::exp(q[j]);
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-5);
+    EXPECT_EQ(p[row % kActions], 0.0f);
+    EXPECT_NE(sampled->actions[row], row % kActions);
+    const int other = (row + 1) % kActions;  // an available action: the softmax of Q
+    EXPECT_NEAR(p[other], std::exp(q[other]) / z, 1e-5);
+  }
+  in.epsilon = 0.2;
+  EXPECT_EQ(sessions.Act(*values, in).status().code(), absl::StatusCode::kInvalidArgument);
+
+  // A policy of logits: sampling unless told otherwise, and no Q-values.
+  AgentConfig config = values->config();
+  auto logits = Policy::Create(config, values->input_layout(), values->tensors(),
+                               ActionOutput::kLogits);
+  ASSERT_TRUE(logits.ok()) << logits.status();
+  ActInput by_default = SessionInput("l", Observations(b, 0), true);
+  EXPECT_EQ(sessions.Act(**logits, by_default).status().code(),
+            absl::StatusCode::kFailedPrecondition);  // return_q_values on logits
+  by_default.return_q_values = false;
+  by_default.return_action_probs = true;
+  auto drawn = sessions.Act(**logits, by_default);
+  ASSERT_TRUE(drawn.ok()) << drawn.status();
+  // Same weights, so the softmax of these logits is what the value policy's sampling gave.
+  for (size_t k = 0; k < drawn->action_probs.size(); ++k) {
+    const int row = static_cast<int>(k) / kActions;
+    if (static_cast<int>(k) % kActions == row % kActions) continue;  // masked there, not here
+    EXPECT_GT(drawn->action_probs[k], 0.0f);
+  }
+  EXPECT_TRUE(drawn->q_values.empty());
+}
+
 TEST(ActingSessionsTest, SweepDropsStatesWhoseEnvironmentOrRunIsGoneAtMostOnceASecond) {
   auto policy = MakePolicy(AgentKind::kRnn);
   FakeClock clock;

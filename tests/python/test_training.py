@@ -124,6 +124,38 @@ def test_act_in_both_modes_and_attention(trained):
         expect_code(grpc.StatusCode.FAILED_PRECONDITION, run.act, envs)  # must reset first
 
 
+def test_act_selection_strategies_return_their_action_probabilities(trained):
+    # Act's action_probs is the distribution the actions were drawn from: one-hot for greedy,
+    # epsilon-greedy's mixture, the softmax of the Q-values for sampling; 0 off the mask.
+    _, client, run = trained
+    with client.create_environments("combat/3m", seed=9) as envs:
+        batch = envs.reset()
+        avail = batch.avail_actions[0].astype(bool)
+        for selection, epsilon in (("greedy", 0.0), ("epsilon_greedy", 0.25), ("sample", 0.0)):
+            r = run.act(envs, mode="d", q_values=True, selection=selection, epsilon=epsilon,
+                        action_probs=True)
+            p, q = r.action_probs[0], r.q_values[0]
+            assert p.shape == (3, 9)
+            np.testing.assert_allclose(p.sum(-1), 1.0, rtol=1e-5)
+            assert (p[~avail] == 0).all()
+            assert avail[np.arange(3), r.actions[0]].all()
+            greedy = np.where(avail, q, -np.inf).argmax(-1)
+            if selection == "greedy":
+                np.testing.assert_array_equal(r.actions[0], greedy)
+                np.testing.assert_array_equal(p[np.arange(3), greedy], 1.0)
+            elif selection == "epsilon_greedy":
+                share = 0.25 / avail.sum(-1)
+                np.testing.assert_allclose(p[np.arange(3), greedy], 0.75 + share, rtol=1e-5)
+            else:
+                soft = np.where(avail, np.exp(q - q.max(-1, keepdims=True)), 0)
+                np.testing.assert_allclose(p, soft / soft.sum(-1, keepdims=True), rtol=1e-4,
+                                           atol=1e-7)
+        expect_code(grpc.StatusCode.INVALID_ARGUMENT, run.act, envs, selection="sample",
+                    epsilon=0.1)  # epsilon belongs to epsilon-greedy
+        with pytest.raises(ValueError):
+            run.act(envs, selection="boltzmann")
+
+
 def test_the_cli_renders_what_the_trained_policy_does(trained, tmp_path, capsys):
     # python -m cadp_client act ... --out: one greedy episode with its frames as a GIF.
     from cadp_client.__main__ import main

@@ -33,6 +33,16 @@ def mode_value(mode: str) -> int:
         raise ValueError("mode must be 'c' (centralized) or 'd' (decentralized), got %r" % mode)
 
 
+def selection_value(selection: str) -> int:
+    """"" (the policy's default), "epsilon_greedy", "greedy" or "sample" -> ActionSelection."""
+    name = "ACTION_SELECTION_" + (selection.upper() if selection else "UNSPECIFIED")
+    try:
+        return pb.policy_pb2.ActionSelection.Value(name)
+    except ValueError:
+        raise ValueError("selection must be '', 'epsilon_greedy', 'greedy' or 'sample', got %r"
+                         % selection)
+
+
 def _short(enum_name: str, prefix: str) -> str:
     return enum_name[len(prefix):] if enum_name.startswith(prefix) else enum_name
 
@@ -216,25 +226,31 @@ class Run:
     # ---- acting ----
 
     def act(self, envs, mode: str = "d", epsilon: float = 0.0, step: bool = False,
-            q_values: bool = False, attention: bool = False) -> ActResult:
+            q_values: bool = False, attention: bool = False, selection: str = "",
+            action_probs: bool = False) -> ActResult:
         """Actions for server-owned environments (an Environments object or a list of env ids),
-        from their current observations; with step=True the environments step with them."""
+        from their current observations; with step=True the environments step with them.
+        selection: "epsilon_greedy", "greedy" or "sample" ("": the policy's default);
+        action_probs=True returns the distribution the actions were drawn from."""
         env_ids = list(getattr(envs, "env_ids", envs))
         r = self._call(self._client._policy.Act, pb.policy_pb2.ActRequest(
             run_id=self.run_id, mode=mode_value(mode), env_ids=env_ids, epsilon=epsilon,
-            step_environments=step, return_q_values=q_values, return_attention=attention))
+            step_environments=step, return_q_values=q_values, return_attention=attention,
+            action_selection=selection_value(selection), return_action_probs=action_probs))
         return ActResult(r, len(r.actions) // max(1, len(env_ids)))
 
     def act_session(self, session_id: str, obs, avail_actions=None, reset: bool = False,
                     mode: str = "d", epsilon: float = 0.0, q_values: bool = False,
-                    attention: bool = False) -> ActResult:
+                    attention: bool = False, selection: str = "",
+                    action_probs: bool = False) -> ActResult:
         """Actions for client-supplied observations obs [B, N, obs_size] (and 0/1 masks
         [B, N, n_actions]); the session keeps the recurrent state; reset=True starts episodes."""
         obs = np.asarray(obs, np.float32)
         request = pb.policy_pb2.ActRequest(
             run_id=self.run_id, mode=mode_value(mode), session_id=session_id,
             observations=from_numpy(obs), reset=reset, epsilon=epsilon,
-            return_q_values=q_values, return_attention=attention)
+            return_q_values=q_values, return_attention=attention,
+            action_selection=selection_value(selection), return_action_probs=action_probs)
         if avail_actions is not None:
             request.avail_actions.CopyFrom(from_numpy(avail_actions, np.uint8))
         r = self._call(self._client._policy.Act, request)

@@ -128,12 +128,15 @@ class Batch:
 
 
 class ActResult:
-    """What Act returned: actions [B, N], q_values [B, N, A] or None, attention [B, H, N, N] or
-    None, batch (a cadp_client.Batch when the environments were stepped) or None."""
+    """What Act returned: actions [B, N], q_values [B, N, A] or None, action_probs [B, N, A] or
+    None, attention [B, H, N, N] or None, batch (a cadp_client.Batch when the environments were
+    stepped) or None."""
 
     def __init__(self, response, n_agents: int):
         self.actions = np.asarray(response.actions, np.int32).reshape(-1, n_agents)
         self.q_values = to_numpy(response.q_values) if response.HasField("q_values") else None
+        self.action_probs = (to_numpy(response.action_probs)
+                             if response.HasField("action_probs") else None)
         self.attention = to_numpy(response.attention) if response.HasField("attention") else None
         self.batch = Batch.from_proto(response.batch) if response.HasField("batch") else None
 
