@@ -1,12 +1,12 @@
-# core/learners: the Q-learner (TD + CADP pruning loss).
-add_library(cadp_learners q_learner.cc)
+# core/learners: the Q-learner (TD + CADP pruning loss) and the on-policy pieces (ValueNorm, GAE).
+add_library(cadp_learners advantages.cc q_learner.cc)
 target_link_libraries(cadp_learners PUBLIC cadp_agents cadp_mixers cadp_nn cadp_util
                       absl::status absl::statusor)
 cadp_warnings(cadp_learners)
 
 if(CADP_BUILD_TESTS)
   cadp_test(NAME learners_test
-            SOURCES q_learner_test.cc
+            SOURCES q_learner_test.cc advantages_test.cc
             LIBS cadp_learners cadp_envs
             LABELS learners gradcheck)
 endif()
