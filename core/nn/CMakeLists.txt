@@ -7,6 +7,7 @@ add_library(cadp_nn
   ops_elementwise.cc
   ops_rowwise.cc
   ops_shape.cc
+  ops_policy_losses.cc
   ops_reductions.cc
   ops_gru.cc
   ops_attention.cc

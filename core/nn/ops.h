@@ -15,7 +15,7 @@
 //
 // The definitions, by topic (each instantiated for float and double): ops_products.cc,
 // ops_elementwise.cc (elementwise and unary), ops_rowwise.cc, ops_shape.cc (shape and indexing),
-// ops_reductions.cc (reductions and losses), and the fused kernels in ops_gru.cc and
+// ops_reductions.cc (reductions and losses), ops_policy_losses.cc (PPO), and the fused kernels in ops_gru.cc and
 // ops_attention.cc.
 #ifndef CADP_CORE_NN_OPS_H_
 #define CADP_CORE_NN_OPS_H_
@@ -156,6 +156,19 @@ Var<T> MseLoss(Var<T> a, Var<T> b);
 // since a one-hot target has zero entropy.
 template <typename T>
 Var<T> CrossEntropyOneHot(Var<T> logits, const std::vector<int>& target);
+// PPO's clipped surrogate (ops_policy_losses.cc), [1, 1]: with ratio = exp(log_probs - old),
+//   -sum_r mask_r min(ratio_r A_r, clip(ratio_r, 1 - clip, 1 + clip) A_r) / sum_r mask_r.
+// log_probs [R, 1] (the new policy's log pi(a_r)); the other three are constants [R, 1].
+template <typename T>
+Var<T> PpoClipLoss(Var<T> log_probs, const Matrix<T>& old_log_probs, const Matrix<T>& advantages,
+                   const Matrix<T>& mask, T clip);
+// PPO's clipped value loss with a Huber error (on-policy's use_clipped_value_loss and
+// use_huber_loss), [1, 1]: with v_clip = v_old + clip(v - v_old, -clip, clip),
+//   sum_r mask_r max(huber(target - v), huber(target - v_clip)) / sum_r mask_r.
+// values [R, 1]; old_values, targets and mask constants [R, 1] (an all-ones mask: a plain mean).
+template <typename T>
+Var<T> ClippedValueLoss(Var<T> values, const Matrix<T>& old_values, const Matrix<T>& targets,
+                        const Matrix<T>& mask, T clip, T huber_delta);
 
 // ---- Fused kernels (hand-written backward) ----
 // GRU recurrence (PyTorch GRUCell, gates r, z, n) unrolled over `steps` time blocks of R rows:

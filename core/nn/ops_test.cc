@@ -341,5 +341,62 @@ TEST(OpsTest, FloatMatchesDouble) {
   EXPECT_LT((yf.value().cast<double>() - yd.value()).cwiseAbs().maxCoeff(), 1e-6);
 }
 
+// PPO's clipped surrogate, worked by hand (clip 0.2): ratio 1.5 with A = 1 is clipped to 1.2 (no
+// gradient), ratio 0.5 keeps its own term (gradient -ratio A / sum(mask)), a masked row adds
+// nothing; with A < 0 the unclipped (pessimistic) term is the minimum and carries the gradient.
+TEST(PolicyLossesTest, PpoClipLossByHandAndGradients) {
+  Tape<double> tape;
+  MatrixD lp(4, 1), old = MatrixD::Zero(4, 1), adv(4, 1), mask(4, 1);
+  lp << std::log(1.5), std::log(0.5), 0.3, std::log(1.5);
+  adv << 1, 1, 5, -1;
+  mask << 1, 1, 0, 1;
+  Parameter<double> p(4, 1, {4});
+  p.value = lp;
+  Var<double> x = tape.Param(&p);
+  Var<double> loss = PpoClipLoss(x, old, adv, mask, 0.2);
+  EXPECT_NEAR(loss.value()(0, 0), -(1.2 + 0.5 - 1.5) / 3, 1e-12);
+  tape.Backward(loss);
+  EXPECT_NEAR(p.grad(0, 0), 0.0, 1e-12);
+  EXPECT_NEAR(p.grad(1, 0), -0.5 / 3, 1e-12);
+  EXPECT_NEAR(p.grad(2, 0), 0.0, 1e-12);
+  EXPECT_NEAR(p.grad(3, 0), 1.5 / 3, 1e-12);
+  Rng rng(31);
+  const MatrixD old_r = RandomMatrix(12, 1, &rng) * 0.3, adv_r = RandomMatrix(12, 1, &rng);
+  MatrixD mask_r = MatrixD::Ones(12, 1);
+  mask_r(5, 0) = 0;
+  EXPECT_GRADS_OK(
+      [&](Tape<double>&, const In& v) { return PpoClipLoss(v[0], old_r, adv_r, mask_r, 0.2); },
+      {RandomMatrix(12, 1, &rng) * 0.3});
+}
+
+// The clipped Huber value loss (clip 0.2, delta 10): a step past the clip takes the clipped
+// branch when it is the larger loss (no gradient then), a step inside has one loss, and an error
+// past delta is linear (gradient -delta).
+TEST(PolicyLossesTest, ClippedValueLossByHandAndGradients) {
+  Tape<double> tape;
+  MatrixD v(3, 1), old(3, 1), target(3, 1), mask = MatrixD::Ones(3, 1);
+  v << 1.0, 0.6, 0.0;
+  old << 0.5, 0.5, 0.0;
+  target << 2.0, 2.0, 30.0;
+  Parameter<double> p(3, 1, {3});
+  p.value = v;
+  Var<double> x = tape.Param(&p);
+  Var<double> loss = ClippedValueLoss(x, old, target, mask, 0.2, 10.0);
+  EXPECT_NEAR(loss.value()(0, 0), (1.3 * 1.3 / 2 + 1.4 * 1.4 / 2 + 10 * (30 - 5)) / 3, 1e-12);
+  tape.Backward(loss);
+  EXPECT_NEAR(p.grad(0, 0), 0.0, 1e-12);
+  EXPECT_NEAR(p.grad(1, 0), -1.4 / 3, 1e-12);
+  EXPECT_NEAR(p.grad(2, 0), -10.0 / 3, 1e-12);
+  Rng rng(32);
+  const MatrixD old_r = RandomMatrix(10, 1, &rng), target_r = RandomMatrix(10, 1, &rng) * 4;
+  MatrixD mask_r = MatrixD::Ones(10, 1);
+  mask_r(2, 0) = 0;
+  EXPECT_GRADS_OK(
+      [&](Tape<double>&, const In& v) {
+        return ClippedValueLoss(v[0], old_r, target_r, mask_r, 0.2, 1.0);
+      },
+      {RandomMatrix(10, 1, &rng)});
+}
+
 }  // namespace
 }  // namespace cadp::nn
