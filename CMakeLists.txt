@@ -38,6 +38,8 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
+# nlohmann/json's parser behind core/util/json_parse.cc (header-only).
+find_package(nlohmann_json 3.11 CONFIG REQUIRED)
 
 # Warnings for project code only (generated protobuf code is compiled without them).
 function(cadp_warnings target)

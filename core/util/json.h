@@ -1,8 +1,12 @@
-// Json: a small JSON value with a strict parser and a compact writer, for config files
-// (config.json, cadp-train --config) and metrics.jsonl. No dependency beyond the standard library.
+// Json: a small JSON value for config files (config.json, cadp-train --config), status.json and
+// metrics.jsonl: nlohmann/json's strict parser (RFC 8259) feeding our value type, and our compact
+// writer, whose number format is the one those files have always had (docs/architecture.md,
+// "Libraries we use and code we keep").
 //
-// Numbers are doubles (integers up to 2^53 are exact); object keys keep insertion order.
-// Parse() returns INVALID_ARGUMENT naming the byte offset of the first error.
+// Numbers are doubles (integers up to 2^53 are exact); Dump() writes integral values as integers
+// and others with 17 significant digits ("%.17g"). Object keys keep insertion order; a repeated
+// key keeps its first position and its last value. Parse() returns INVALID_ARGUMENT naming the
+// byte offset (and line and column) of the first error; containers nest at most 65 deep.
 // A value type; not thread-safe.
 //
 // Example:
