@@ -38,8 +38,12 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
-# nlohmann/json's parser behind core/util/json_parse.cc (header-only).
+# nlohmann/json's parser behind core/util/json_parse.cc (header-only) and libzip for the zip
+# container of the .npz policy files (clients/cpp/npz.cc). libzip through pkg-config: Debian's
+# libzip CMake config names the zipcmp/ziptool binaries, which libzip-dev does not ship, and fails.
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip>=1.7)
 
 # Warnings for project code only (generated protobuf code is compiled without them).
 function(cadp_warnings target)

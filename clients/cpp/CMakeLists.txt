@@ -3,6 +3,7 @@
 add_library(cadp_client client.cc npz.cc policy_file.cc)
 target_link_libraries(cadp_client PUBLIC cadp_api cadp_util gRPC::grpc++ absl::time
                       absl::synchronization)
+target_link_libraries(cadp_client PRIVATE PkgConfig::LIBZIP)
 cadp_warnings(cadp_client)
 
 # The forward is core's Policy (core/agents), so the equations exist once.

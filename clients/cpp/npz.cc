@@ -1,10 +1,9 @@
 #include "clients/cpp/npz.h"
 
-#include <array>
-#include <cstdio>
+#include <zip.h>
+
 #include <cstring>
-#include <fstream>
-#include <sstream>
+#include <memory>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -15,28 +14,9 @@
 namespace cadp {
 namespace {
 
-uint32_t Crc32(const std::string& data) {
-  static const std::array<uint32_t, 256> table = [] {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  uint32_t c = 0xFFFFFFFFu;
-  for (unsigned char b : data) c = table[(c ^ b) & 0xFF] ^ (c >> 8);
-  return c ^ 0xFFFFFFFFu;
-}
-
 void Put16(std::string* out, uint32_t v) {
   out->push_back(static_cast<char>(v & 0xFF));
   out->push_back(static_cast<char>((v >> 8) & 0xFF));
-}
-void Put32(std::string* out, uint32_t v) {
-  Put16(out, v & 0xFFFF);
-  Put16(out, v >> 16);
 }
 
 uint64_t Get(const std::string& s, size_t at, int bytes) {
@@ -44,9 +24,6 @@ uint64_t Get(const std::string& s, size_t at, int bytes) {
   for (int k = bytes - 1; k >= 0; --k) v = (v << 8) | static_cast<unsigned char>(s[at + k]);
   return v;
 }
-
-// Whether [at, at + n) lies inside a buffer of `size` bytes (no overflow for forged offsets).
-bool Fits(size_t size, uint64_t at, uint64_t n) { return at <= size && n <= size - at; }
 
 constexpr char kNpyMagic[] = "\x93NUMPY";
 
@@ -83,6 +60,20 @@ absl::StatusOr<std::string> HeaderValue(const std::string& header, const std::st
     while (end < header.size() && header[end] != ',' && header[end] != '}') ++end;
   }
   return std::string(absl::StripAsciiWhitespace(header.substr(at, end - at)));
+}
+
+// A libzip archive, discarded unless zip_close() took it.
+struct ZipDiscard {
+  void operator()(zip_t* zip) const { zip_discard(zip); }
+};
+using ZipArchive = std::unique_ptr<zip_t, ZipDiscard>;
+
+std::string ZipErrorText(int code) {
+  zip_error_t error;
+  zip_error_init_with_code(&error, code);
+  std::string text = zip_error_strerror(&error);
+  zip_error_fini(&error);
+  return text;
 }
 
 }  // namespace
@@ -226,146 +217,81 @@ absl::StatusOr<NpyArray> DecodeNpy(const std::string& bytes, const std::string& 
 }
 
 absl::Status WriteNpz(const std::string& path, const std::vector<NpyArray>& arrays) {
-  std::string zip, central;
-  uint32_t count = 0;
-  for (const NpyArray& array : arrays) {
-    const std::string member = absl::StrCat(array.name, ".npy");
-    const std::string data = EncodeNpy(array);
-    if (data.size() >= 0xFFFFFFFFu || zip.size() >= 0xFFFFFFFFu) {
-      return absl::ResourceExhaustedError("policy file over 4 GiB (zip64 is not written)");
+  if (arrays.empty()) return absl::InvalidArgumentError("an .npz file needs at least one array");
+  // The members' bytes stay alive until zip_close() reads them (zip_source_buffer copies nothing).
+  std::vector<std::string> members;
+  members.reserve(arrays.size());
+  for (const NpyArray& array : arrays) members.push_back(EncodeNpy(array));
+  int code = 0;
+  ZipArchive zip(zip_open(path.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &code));
+  if (!zip) {
+    return absl::PermissionDeniedError(
+        absl::StrCat("cannot write ", path, ": ", ZipErrorText(code)));
+  }
+  for (size_t i = 0; i < arrays.size(); ++i) {
+    const std::string name = absl::StrCat(arrays[i].name, ".npy");
+    zip_source_t* source = zip_source_buffer(zip.get(), members[i].data(), members[i].size(), 0);
+    const zip_int64_t index =
+        source == nullptr ? -1 : zip_file_add(zip.get(), name.c_str(), source, ZIP_FL_ENC_UTF_8);
+    if (index < 0) zip_source_free(source);
+    // Stored, as np.savez writes, and dated 1980-01-01 00:00 so that equal arrays give equal files.
+    if (index < 0 || zip_set_file_compression(zip.get(), index, ZIP_CM_STORE, 0) != 0 ||
+        zip_file_set_dostime(zip.get(), index, 0, 0x21, 0) != 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("cannot add ", name, " to ", path, ": ", zip_strerror(zip.get())));
     }
-    const uint32_t crc = Crc32(data), size = static_cast<uint32_t>(data.size());
-    const uint32_t offset = static_cast<uint32_t>(zip.size());
-    // The fields the local header and the central directory share, from the flags to the extra
-    // field's length: no flags, stored, DOS time 1980-01-01 00:00, no extra field.
-    auto put_common = [&](std::string* out) {
-      Put16(out, 0);
-      Put16(out, 0);
-      Put16(out, 0);
-      Put16(out, 0x21);
-      Put32(out, crc);
-      Put32(out, size);
-      Put32(out, size);
-      Put16(out, static_cast<uint32_t>(member.size()));
-      Put16(out, 0);
-    };
-    // Local file header (version needed 2.0).
-    Put32(&zip, 0x04034b50);
-    Put16(&zip, 20);
-    put_common(&zip);
-    zip += member;
-    zip += data;
-    // Its central directory entry.
-    Put32(&central, 0x02014b50);
-    Put16(&central, 20);
-    Put16(&central, 20);
-    put_common(&central);
-    Put16(&central, 0);
-    Put16(&central, 0);
-    Put16(&central, 0);
-    Put32(&central, 0644u << 16);
-    Put32(&central, offset);
-    central += member;
-    ++count;
   }
-  const uint32_t central_at = static_cast<uint32_t>(zip.size());
-  zip += central;
-  Put32(&zip, 0x06054b50);
-  Put16(&zip, 0);
-  Put16(&zip, 0);
-  Put16(&zip, count);
-  Put16(&zip, count);
-  Put32(&zip, static_cast<uint32_t>(central.size()));
-  Put32(&zip, central_at);
-  Put16(&zip, 0);
-
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return absl::PermissionDeniedError(absl::StrCat("cannot write ", tmp));
-    out.write(zip.data(), static_cast<std::streamsize>(zip.size()));
-    out.flush();
-    if (!out) return absl::DataLossError(absl::StrCat("short write to ", tmp));
+  // libzip writes a temporary file beside `path` and renames it over `path`.
+  if (zip_close(zip.get()) != 0) {
+    const std::string why = absl::StrCat("cannot write ", path, ": ", zip_strerror(zip.get()));
+    code = zip_error_code_zip(zip_get_error(zip.get()));
+    return code == ZIP_ER_TMPOPEN || code == ZIP_ER_RENAME ? absl::PermissionDeniedError(why)
+                                                           : absl::DataLossError(why);
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return absl::PermissionDeniedError(absl::StrCat("cannot rename ", tmp, " to ", path));
-  }
+  zip.release();
   return absl::OkStatus();
 }
 
 absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat("cannot open ", path));
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string zip = buffer.str();
   auto bad = [&](const std::string& why) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": not an .npz archive (", why, ")"));
   };
-  // The end-of-central-directory record: the last signature within 22 + 65535 bytes of the end.
-  if (zip.size() < 22) return bad("too short");
-  size_t eocd = std::string::npos;
-  const size_t lowest = zip.size() > 22 + 65535 ? zip.size() - 22 - 65535 : 0;
-  for (size_t at = zip.size() - 22 + 1; at-- > lowest;) {
-    if (Get(zip, at, 4) == 0x06054b50) {
-      eocd = at;
-      break;
+  // ZIP_CHECKCONS: each local header must agree with its central directory entry, and the members
+  // must lie before the central directory.
+  int code = 0;
+  ZipArchive zip(zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &code));
+  if (!zip) {
+    if (code == ZIP_ER_NOENT || code == ZIP_ER_OPEN) {
+      return absl::NotFoundError(absl::StrCat("cannot open ", path, ": ", ZipErrorText(code)));
     }
-  }
-  if (eocd == std::string::npos) return bad("no end of central directory");
-  uint64_t entries = Get(zip, eocd + 10, 2);
-  uint64_t central_at = Get(zip, eocd + 16, 4);
-  if ((entries == 0xFFFF || central_at == 0xFFFFFFFFu) && eocd >= 20 &&
-      Get(zip, eocd - 20, 4) == 0x07064b50) {
-    const uint64_t z64 = Get(zip, eocd - 20 + 8, 8);
-    if (!Fits(zip.size(), z64, 56) || Get(zip, z64, 4) != 0x06064b50)
-      return bad("bad zip64 record");
-    entries = Get(zip, z64 + 32, 8);
-    central_at = Get(zip, z64 + 48, 8);
+    return bad(ZipErrorText(code));
   }
   std::vector<NpyArray> out;
-  size_t at = central_at;
-  for (uint64_t e = 0; e < entries; ++e) {
-    if (!Fits(zip.size(), at, 46) || Get(zip, at, 4) != 0x02014b50)
-      return bad("bad central directory");
-    const uint64_t method = Get(zip, at + 10, 2);
-    const uint32_t crc = static_cast<uint32_t>(Get(zip, at + 16, 4));
-    uint64_t compressed = Get(zip, at + 20, 4), size = Get(zip, at + 24, 4);
-    const size_t name_len = Get(zip, at + 28, 2), extra_len = Get(zip, at + 30, 2),
-                 comment_len = Get(zip, at + 32, 2);
-    uint64_t local = Get(zip, at + 42, 4);
-    if (!Fits(zip.size(), at, 46 + name_len + extra_len + comment_len))
-      return bad("truncated central directory");
-    const std::string member = zip.substr(at + 46, name_len);
-    // Zip64 extended information: the 8-byte values of the fields saturated above, in order.
-    const size_t extra_end = at + 46 + name_len + extra_len;
-    for (size_t x = at + 46 + name_len; x + 4 <= extra_end;) {
-      const uint64_t id = Get(zip, x, 2), len = Get(zip, x + 2, 2);
-      if (x + 4 + len > extra_end) return bad("bad extra field");
-      if (id == 0x0001) {
-        size_t f = x + 4;
-        if (size == 0xFFFFFFFFu && f + 8 <= x + 4 + len) size = Get(zip, f, 8), f += 8;
-        if (compressed == 0xFFFFFFFFu && f + 8 <= x + 4 + len) compressed = Get(zip, f, 8), f += 8;
-        if (local == 0xFFFFFFFFu && f + 8 <= x + 4 + len) local = Get(zip, f, 8), f += 8;
-      }
-      x += 4 + len;
-    }
-    at += 46 + name_len + extra_len + comment_len;
-    if (method != 0) {
+  const zip_int64_t entries = zip_get_num_entries(zip.get(), 0);
+  for (zip_int64_t i = 0; i < entries; ++i) {
+    zip_stat_t st;
+    if (zip_stat_index(zip.get(), i, 0, &st) != 0) return bad(zip_strerror(zip.get()));
+    const std::string member = st.name;
+    if (st.comp_method != ZIP_CM_STORE) {
       return absl::UnimplementedError(
           absl::StrCat(path, ": member ", member,
                        " is compressed (np.savez_compressed); write policy files with np.savez"));
     }
-    if (!Fits(zip.size(), local, 30) || Get(zip, local, 4) != 0x04034b50)
-      return bad("bad local header");
-    const uint64_t data_at = local + 30 + Get(zip, local + 26, 2) + Get(zip, local + 28, 2);
-    if (!Fits(zip.size(), data_at, size)) {
-      return bad(absl::StrCat("member ", member, " is truncated"));
-    }
-    const std::string data = zip.substr(data_at, size);
-    if (Crc32(data) != crc) {
-      return absl::DataLossError(absl::StrCat(path, ": member ", member, " fails its CRC check"));
+    // A stored member's size is its size in the file, which ZIP_CHECKCONS bounded by the file's.
+    if (st.size != st.comp_size) return bad(absl::StrCat("member ", member, " has two sizes"));
+    std::unique_ptr<zip_file_t, int (*)(zip_file_t*)> file(zip_fopen_index(zip.get(), i, 0),
+                                                           zip_fclose);
+    if (!file) return bad(absl::StrCat("member ", member, ": ", zip_strerror(zip.get())));
+    std::string data(st.size, '\0');
+    // libzip checks the CRC when a read reaches the member's end, so one read past it.
+    char past_end;
+    if (zip_fread(file.get(), data.data(), data.size()) != static_cast<zip_int64_t>(data.size()) ||
+        zip_fread(file.get(), &past_end, 1) != 0) {
+      const zip_error_t* error = zip_file_get_error(file.get());
+      if (zip_error_code_zip(error) == ZIP_ER_CRC) {
+        return absl::DataLossError(absl::StrCat(path, ": member ", member, " fails its CRC check"));
+      }
+      return bad(absl::StrCat("member ", member, ": ", zip_file_strerror(file.get())));
     }
     std::string name(absl::StripSuffix(member, ".npy"));
     auto array = DecodeNpy(data, name);

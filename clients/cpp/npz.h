@@ -2,7 +2,9 @@
 //
 // Writes what np.savez writes: an uncompressed (stored) zip whose members are "<name>.npy", each
 // a .npy version 1.0 array in C order. Reads stored members of any np.savez file, including the
-// zip64 records numpy writes; compressed members (np.savez_compressed) are UNIMPLEMENTED.
+// zip64 records numpy writes; compressed members (np.savez_compressed) are UNIMPLEMENTED. The zip
+// container is libzip's (docs/architecture.md, "Libraries we use and code we keep"); the .npy
+// header is ours.
 // Element types: float32 ("<f4"), float64 ("<f8", converted to float32 on reading), uint8
 // ("|u1"), int64 ("<i8") and int32 ("<i4").
 //
@@ -45,7 +47,8 @@ std::string EncodeNpy(const NpyArray& array);
 // Fortran order, or a payload shorter than the shape).
 absl::StatusOr<NpyArray> DecodeNpy(const std::string& bytes, const std::string& name);
 
-// Writes `arrays` as an np.savez archive at `path` (written to path + ".tmp", then renamed).
+// Writes `arrays` (at least one, with distinct names) as an np.savez archive at `path` (written to
+// a temporary file beside it, then renamed).
 absl::Status WriteNpz(const std::string& path, const std::vector<NpyArray>& arrays);
 // Reads every member of an .npz archive, in archive order. NOT_FOUND for a missing file,
 // INVALID_ARGUMENT for one that is not a zip of .npy arrays, DATA_LOSS on a CRC mismatch.
