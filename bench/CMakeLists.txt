@@ -15,3 +15,4 @@ target_compile_definitions(bench_learner_step PRIVATE
 cadp_bench(bench_gemm_backends LIBS cadp_learners cadp_envs)
 cadp_bench(bench_training_throughput LIBS cadp_runtime)
 cadp_bench(bench_rpc_latency LIBS cadp_client absl::flags absl::flags_parse absl::str_format)
+cadp_bench(bench_file_formats LIBS cadp_client nlohmann_json::nlohmann_json)
