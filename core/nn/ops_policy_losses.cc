@@ -33,8 +33,21 @@ T HuberGrad(T e, T delta) {
   return std::abs(e) <= delta ? e : (e > 0 ? delta : -delta);
 }
 
-void CheckColumn(Index rows, Index cols, Index expect_rows, const char* what) {
-  CADP_CHECK(cols == 1 && rows == expect_rows) << what << ": expected [" << expect_rows << ", 1]";
+// A per-row loss of x [R, 1] over constants [R, 1] (the mask last): checks the shapes, makes the
+// loss node (its aux[0] zeroed for the per-row gradient) and returns 1 / sum(mask) (0 if empty).
+template <typename T>
+T NewRowLoss(Var<T> x, std::initializer_list<const Matrix<T>*> constants, const char* what,
+             Var<T>* out) {
+  const Index rows = x.rows();
+  CADP_CHECK(x.cols() == 1) << what << ": expected [R, 1] inputs";
+  T total = 0;
+  for (const Matrix<T>* c : constants) {
+    CADP_CHECK(c->rows() == rows && c->cols() == 1) << what << ": expected [" << rows << ", 1]";
+    total = c->sum();  // the last one is the mask
+  }
+  *out = TapeOf(x).NewNode(&RowGradBackward<T>, {x});
+  NodeOf(*out).aux.assign(1, Mat<T>::Zero(rows, 1));
+  return total != T(0) ? T(1) / total : T(0);
 }
 
 }  // namespace
@@ -42,16 +55,11 @@ void CheckColumn(Index rows, Index cols, Index expect_rows, const char* what) {
 template <typename T>
 Var<T> PpoClipLoss(Var<T> log_probs, const Matrix<T>& old_log_probs, const Matrix<T>& advantages,
                    const Matrix<T>& mask, T clip) {
-  const Index rows = log_probs.rows();
-  CheckColumn(log_probs.rows(), log_probs.cols(), rows, "PpoClipLoss log_probs");
-  CheckColumn(old_log_probs.rows(), old_log_probs.cols(), rows, "PpoClipLoss old_log_probs");
-  CheckColumn(advantages.rows(), advantages.cols(), rows, "PpoClipLoss advantages");
-  CheckColumn(mask.rows(), mask.cols(), rows, "PpoClipLoss mask");
-  Var<T> out = TapeOf(log_probs).NewNode(&RowGradBackward<T>, {log_probs});
+  Var<T> out;
+  const T scale =
+      NewRowLoss(log_probs, {&old_log_probs, &advantages, &mask}, "PpoClipLoss", &out);
   Node<T>& n = NodeOf(out);
-  n.aux.assign(1, Mat<T>::Zero(rows, 1));
-  const T total = mask.sum();
-  const T scale = total != T(0) ? T(1) / total : T(0);
+  const Index rows = log_probs.rows();
   T loss = 0;
   for (Index r = 0; r < rows; ++r) {
     const T ratio = std::exp(log_probs.value()(r, 0) - old_log_probs(r, 0));
@@ -71,16 +79,11 @@ Var<T> PpoClipLoss(Var<T> log_probs, const Matrix<T>& old_log_probs, const Matri
 template <typename T>
 Var<T> ClippedValueLoss(Var<T> values, const Matrix<T>& old_values, const Matrix<T>& targets,
                         const Matrix<T>& mask, T clip, T huber_delta) {
-  const Index rows = values.rows();
-  CheckColumn(values.rows(), values.cols(), rows, "ClippedValueLoss values");
-  CheckColumn(old_values.rows(), old_values.cols(), rows, "ClippedValueLoss old_values");
-  CheckColumn(targets.rows(), targets.cols(), rows, "ClippedValueLoss targets");
-  CheckColumn(mask.rows(), mask.cols(), rows, "ClippedValueLoss mask");
-  Var<T> out = TapeOf(values).NewNode(&RowGradBackward<T>, {values});
+  Var<T> out;
+  const T scale =
+      NewRowLoss(values, {&old_values, &targets, &mask}, "ClippedValueLoss", &out);
   Node<T>& n = NodeOf(out);
-  n.aux.assign(1, Mat<T>::Zero(rows, 1));
-  const T total = mask.sum();
-  const T scale = total != T(0) ? T(1) / total : T(0);
+  const Index rows = values.rows();
   T loss = 0;
   for (Index r = 0; r < rows; ++r) {
     const T v = values.value()(r, 0), v_old = old_values(r, 0);
