@@ -41,9 +41,9 @@
 #include "core/envs/registry.h"
 #include "core/learners/q_learner.h"
 #include "core/nn/gemm.h"
-#include "core/runtime/episode_runner.h"
+#include "core/rollout/episode_runner.h"
 #include "core/runtime/presets.h"
-#include "core/runtime/replay_buffer.h"
+#include "core/rollout/replay_buffer.h"
 #include "core/runtime/run.h"
 #include "core/util/parallel.h"
 
