@@ -57,7 +57,11 @@ void DumpValue(const Json& v, int indent, int level, std::string& out) {
       break;
     case Json::Type::kNumber: {
       const double d = v.number();
-      if (std::floor(d) == d && std::fabs(d) < 9.007199254740992e15) {
+      if (!std::isfinite(d)) {
+        // JSON has no NaN or infinity: a diverged loss is logged as null, so the line stays
+        // parseable (a resumed run re-reads metrics.jsonl and would drop an invalid line).
+        out += "null";
+      } else if (std::floor(d) == d && std::fabs(d) < 9.007199254740992e15) {
         out += absl::StrCat(static_cast<int64_t>(d));
       } else {
         char buf[32];

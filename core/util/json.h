@@ -4,8 +4,8 @@
 // "Libraries we use and code we keep").
 //
 // Numbers are doubles (integers up to 2^53 are exact); Dump() writes integral values as integers
-// and others with 17 significant digits ("%.17g"). Object keys keep insertion order; a repeated
-// key keeps its first position and its last value. Parse() returns INVALID_ARGUMENT naming the
+// and others with 17 significant digits ("%.17g"), NaN and infinities as null (JSON has neither).
+// Object keys keep insertion order; a repeated key keeps its first position and its last value. Parse() returns INVALID_ARGUMENT naming the
 // byte offset (and line and column) of the first error; containers nest at most 65 deep.
 // A value type; not thread-safe.
 //

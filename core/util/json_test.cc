@@ -1,6 +1,8 @@
 #include "core/util/json.h"
 
+#include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
@@ -93,6 +95,17 @@ TEST(JsonTest, NumbersKeepTheFilesFormat) {
 
 // Files the runtime wrote (tests/fixtures/runs) parse and dump back to the same bytes: a
 // metrics.jsonl rewritten on resume, and config.json and status.json (Dump(2) and a newline).
+// A diverged loss must not make a metrics line unreadable (a resumed run re-parses the file).
+TEST(JsonTest, NonFiniteNumbersAreWrittenAsNull) {
+  const Json record = Json::Object({{"td_loss", Json(std::nan(""))},
+                                    {"grad_norm", Json(std::numeric_limits<double>::infinity())},
+                                    {"q", Json(-std::numeric_limits<double>::infinity())}});
+  EXPECT_EQ(record.Dump(), R"({"td_loss":null,"grad_norm":null,"q":null})");
+  auto parsed = Json::Parse(record.Dump());
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_TRUE((*parsed)["td_loss"].is_null());
+}
+
 TEST(JsonTest, RunFilesDumpBackToTheirBytes) {
   const std::string dir = std::string(CADP_FIXTURES_DIR) + "/runs/qplex_cadp-3m-v1/";
   auto read = [&](const std::string& name) {
