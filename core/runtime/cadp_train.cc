@@ -3,7 +3,7 @@
 //   cadp-train --preset qmix_cadp --scenario combat/3m --seed 1 [--t_max N]
 //              [--set a.b=v ...] [--config run.json] [--data_dir DIR] [--run_id ID]
 //   cadp-train --resume --data_dir DIR --run_id ID
-//   cadp-train --preset ... --dry_run        (the resolved config as JSON; no run)
+//   cadp-train --preset ... --dry_run        (the resolved config and its memory as JSON; no run)
 //
 // Prints the resolved schedule (a shortened t_max rescales pruning.start_t_env and the epsilon
 // anneal the caller left to the preset: ResolveScheduleForTMax), then one progress line per log
@@ -34,6 +34,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
+#include "core/envs/registry.h"
 #include "core/runtime/presets.h"
 #include "core/runtime/run.h"
 #include "core/util/logging.h"
@@ -51,8 +52,9 @@ ABSL_FLAG(bool, resume, false,
           "Continue the run <data_dir>/runs/<run_id> from its newest checkpoint instead of "
           "creating one");
 ABSL_FLAG(bool, dry_run, false,
-          "Print the resolved config, the preset's and what resolution rescaled as one JSON "
-          "object ({\"config\", \"preset_config\", \"rescaled\"}) and exit without a run");
+          "Print the resolved config, the preset's, what resolution rescaled and the run's "
+          "memory estimate as one JSON object ({\"config\", \"preset_config\", \"rescaled\", "
+          "\"memory\"}) and exit without a run");
 ABSL_FLAG(std::string, log_level, "warning", "debug, info, warning or error");
 
 namespace {
@@ -153,16 +155,26 @@ int main(int argc, char** argv) {
         cadp::ResolveScheduleForTMax(*preset, set_paths, &config);
     if (absl::GetFlag(FLAGS_dry_run)) {
       // What a run of these flags would use (bench/campaign.py records the preset's t_max from
-      // it, for the report's evaluation window).
+      // it, for the report's evaluation window, and sizes a Slurm task's --mem from "memory").
       if (auto st = cadp::ValidateRunConfig(config); !st.ok()) return Fail(st);
       cadp::Json fields = cadp::Json::Array();
       for (const cadp::RescaledField& f : rescaled) {
         fields.Append(cadp::Json::Object(
             {{"path", f.path}, {"preset_value", f.preset_value}, {"value", f.value}}));
       }
+      // The estimate Run::Create admits a run by: the buffers at their full size.
+      auto env = cadp::MakeEnvironment(config.scenario,
+                                       cadp::EnvironmentOptions(config.env_options), config.seed);
+      if (!env.ok()) return Fail(env.status());
+      const cadp::RunMemory m = cadp::EstimateRunMemory(config, (*env)->spec());
+      const cadp::Json memory = cadp::Json::Object({{"replay_bytes", m.replay_bytes},
+                                                    {"batch_bytes", m.batch_bytes},
+                                                    {"parameter_bytes", m.parameter_bytes},
+                                                    {"total_bytes", m.total()}});
       std::cout << cadp::Json::Object({{"config", cadp::RunConfigToJson(config)},
                                        {"preset_config", cadp::RunConfigToJson(*preset)},
-                                       {"rescaled", fields}})
+                                       {"rescaled", fields},
+                                       {"memory", memory}})
                        .Dump()
                 << std::endl;
       return 0;

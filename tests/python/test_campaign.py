@@ -237,3 +237,17 @@ def test_a_resume_keeps_the_manifest_order_and_finishes_started_runs_first(tmp_p
     os.makedirs(os.path.join(campaign.run_dir(started)))
     open(os.path.join(campaign.run_dir(started), "config.json"), "w").close()
     assert module.pending_runs(campaign) == [started, "qmix-combat-3m-s1", "vdn-combat-3m-s2"]
+
+
+def test_cadp_train_dry_run_prints_the_memory_estimate():
+    """--dry_run's "memory" is EstimateRunMemory's (the replay buffer exactly: combat/3m has 3
+    agents, obs 30, state 48, 9 actions, 61 slots a 60-step episode, as run_test.cc checks)."""
+    out = subprocess.run([os.path.join(BIN_DIR, "cadp-train"), "--preset", "qmix", "--scenario",
+                          "combat/3m", "--set", "learner.buffer_size=64", "--dry_run"],
+                         capture_output=True, text=True, timeout=60, check=True).stdout
+    memory = json.loads(out)["memory"]
+    per_episode = 4 * (61 * 3 * 30 + 61 * 48 + 60) + (61 * 3 * 9 + 2 * 60) + 4 * (60 * 3 + 1) + 4
+    assert memory["replay_bytes"] == 64 * per_episode
+    assert memory["batch_bytes"] > 0 and memory["parameter_bytes"] > 0
+    assert memory["total_bytes"] == (memory["replay_bytes"] + memory["batch_bytes"] +
+                                     memory["parameter_bytes"])
