@@ -8,6 +8,8 @@ continues each from its newest checkpoint as if nothing had happened. docs/campa
     /usr/bin/python3 bench/campaign.py status 3m-kill-resume
     /usr/bin/python3 bench/campaign.py resume 3m-kill-resume      # after any interruption
     /usr/bin/python3 bench/campaign.py report                     # docs/results.md and PNGs
+    /usr/bin/python3 bench/campaign.py --data_root /shared/campaigns start MANIFEST \
+        --backend slurm --partition cpu --time 2-00:00:00      # one Slurm job array instead
 
 A manifest is a JSON object:
 
@@ -46,6 +48,13 @@ whose t_max was shortened below the preset's uses the same fraction of its budge
 W = 100k * t_max / preset t_max (resolution rescales the pruning start and the epsilon anneal by
 the same factor, core/runtime/run_config.h), so a shortened run is judged over the same part of
 its schedule.
+
+With --backend slurm (docs/scale-out.md) `start` submits the runs as one Slurm job array instead
+of running them here: one task per run, --cpus-per-task = the run's learner.threads, --mem from
+cadp-train's memory estimate, DATA on storage every node mounts at the same path. `status` reads
+squeue (and sacct where accounting is on) beside the runs' files, `status` and `resume` finish
+the completed runs (as the local runner does), and `resume` submits a new array of the runs that
+are neither finished nor queued, each continuing from its newest checkpoint.
 """
 import argparse
 import copy
@@ -54,6 +63,7 @@ import hashlib
 import json
 import math
 import os
+import shlex
 import shutil
 import signal
 import statistics
@@ -61,6 +71,9 @@ import struct
 import subprocess
 import sys
 import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import campaign_slurm  # noqa: E402  (bench/campaign_slurm.py, beside this file)
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 DEFAULT_DATA_ROOT = os.path.join(os.path.expanduser("~"), ".cache", "cadp-campaigns")
@@ -229,7 +242,8 @@ def dry_run(bin_dir, manifest, run):
 
 def build(campaign, log):
     """The recorded commit's sources into DATA/<name>/src (git archive: no worktree left in the
-    checkout's git) and a Release build of cadp-train into DATA/<name>/build, under nice 19."""
+    checkout's git) and a Release build of cadp-train into DATA/<name>/build, under nice 19.
+    For the Slurm backend without -march=native: the tasks run on whichever nodes Slurm picks."""
     src, out = os.path.join(campaign.dir, "src"), os.path.join(campaign.dir, "build")
     shutil.rmtree(src, ignore_errors=True)
     shutil.rmtree(out, ignore_errors=True)
@@ -243,7 +257,9 @@ def build(campaign, log):
     with open(log, "a") as f:
         subprocess.run(nice + ["cmake", "-S", src, "-B", out, "-G", "Ninja",
                                "-DCMAKE_BUILD_TYPE=Release", "-DCADP_BUILD_TESTS=OFF",
-                               "-DCADP_BUILD_BENCHMARKS=OFF"], check=True, stdout=f,
+                               "-DCADP_BUILD_BENCHMARKS=OFF"] + (
+                                   ["-DCADP_NATIVE_ARCH=OFF"] if is_slurm(campaign) else []),
+                       check=True, stdout=f,
                        stderr=subprocess.STDOUT)
         subprocess.run(nice + ["ninja", "-C", out, "cadp-train"], check=True, stdout=f,
                        stderr=subprocess.STDOUT)
@@ -314,11 +330,13 @@ def finish_run(campaign, run_id, results_dir):
         shutil.copyfile(os.path.join(campaign.run_dir(run_id), name), os.path.join(dest, name))
     record = {key: run[key] for key in ("preset", "scenario", "seed", "overrides",
                                         "preset_t_max", "window_t_env")}
+    cpu, wall_s = campaign.state["cpu"]["model"], run.get("wall_s", 0.0)
+    if is_slurm(campaign):
+        cpu, wall_s = slurm_tasks_cpu_and_wall(campaign, run_id)
     record.update({"campaign": campaign.name, "commit": campaign.state["commit"],
                    "binaries": ("--bin_dir, not built from the commit" if campaign.state["bin_dir"]
                                 else "the campaign's own build of the commit"),
-                   "cpu": campaign.state["cpu"]["model"], "notes": run.get("notes", []),
-                   "wall_s": round(run.get("wall_s", 0.0), 1)})
+                   "cpu": cpu, "notes": run.get("notes", []), "wall_s": round(wall_s, 1)})
     write_json(os.path.join(dest, "run.json"), record)
     run["finished"] = True
     campaign.save()
@@ -473,6 +491,114 @@ def default_jobs(manifest, args):
         return 1
 
 
+# --- the Slurm backend -----------------------------------------------------------------------
+
+
+def is_slurm(campaign):
+    return campaign.state.get("backend", "local") == "slurm"
+
+
+def slurm_job_ids(campaign):
+    return [a["job_id"] for a in campaign.state["slurm"]["arrays"]]
+
+
+def slurm_queue(campaign):
+    """{run_id: (task, state, reason)} of the campaign's runs that squeue still lists."""
+    runs = {"%s_%d" % (a["job_id"], i): rid for a in campaign.state["slurm"]["arrays"]
+            for i, rid in enumerate(a["run_ids"])}
+    tasks = campaign_slurm.queued_tasks(campaign.name, slurm_job_ids(campaign))
+    return {runs[task]: (task, state, reason) for task, (state, reason) in tasks.items()
+            if task in runs}
+
+
+def slurm_tasks_cpu_and_wall(campaign, run_id):
+    """The CPU models a Slurm run's tasks ran on and their summed wall time, from
+    logs/<run_id>.slurm (a line per task: task, host, seconds, CPU model)."""
+    cpus, wall = [], 0.0
+    try:
+        with open(os.path.join(campaign.dir, "logs", run_id + ".slurm")) as f:
+            for line in f:
+                fields = line.rstrip("\n").split(" ", 3)
+                if len(fields) == 4 and fields[2].isdigit():
+                    wall += int(fields[2])
+                    if fields[3] not in cpus:
+                        cpus.append(fields[3])
+    except OSError:
+        pass
+    return "; ".join(cpus), wall
+
+
+def slurm_collect(campaign, results_dir, queue):
+    """Finishes the completed runs that no queued task holds (the local runner does this when its
+    cadp-train exits): checkpoints without the replay buffer, records to results."""
+    for rid, run in campaign.state["runs"].items():
+        if (not run.get("finished") and rid not in queue and
+                run_state(campaign, rid) == "RUN_STATE_COMPLETED"):
+            finish_run(campaign, rid, results_dir)
+
+
+def slurm_submit(campaign, results_dir, extra=()):
+    """Finishes the completed runs, then submits one array of the runs that are neither finished,
+    queued nor FAILED (cadp-train would only report those again); returns its job id, or None
+    when nothing was left to submit."""
+    queue = slurm_queue(campaign)
+    slurm_collect(campaign, results_dir, queue)
+    todo = []
+    for rid in pending_runs(campaign):
+        if rid in queue:
+            print("run %s is queued as %s (%s): not submitted again" % (rid, queue[rid][0],
+                                                                        queue[rid][1]))
+        elif run_state(campaign, rid) == "RUN_STATE_FAILED":
+            print("run %s FAILED: not submitted again; see %s" % (
+                rid, os.path.join(campaign.dir, "logs", rid + ".log")))
+        else:
+            todo.append(rid)
+    if not todo:
+        return None
+    slurm = campaign.state["slurm"]
+    runs = [campaign.state["runs"][rid] for rid in todo]
+    os.makedirs(os.path.join(campaign.dir, "slurm"), exist_ok=True)
+    os.makedirs(os.path.join(campaign.dir, "logs"), exist_ok=True)  # sbatch --output's folder
+    script = os.path.join(campaign.dir, "slurm", "array-%d.sh" % len(slurm["arrays"]))
+    with open(script, "w") as f:
+        f.write(campaign_slurm.batch_script(
+            campaign.dir, os.path.join(campaign.bin_dir(), "cadp-train"), campaign.state["nice"],
+            [(r["run_id"], create_flags(campaign.state["manifest"], r)) for r in runs]))
+    os.chmod(script, 0o755)
+    # One array has one size: the largest run's (a campaign per scenario sizes each its own).
+    cmd = campaign_slurm.sbatch_command(
+        script, campaign.name, len(runs), max(r["cpus"] for r in runs),
+        max(r["mem_mb"] for r in runs), os.path.join(campaign.dir, "logs"), slurm["partition"],
+        slurm["time"], list(slurm["extra"]) + list(extra), slurm["signal_s"])
+    print("$ " + " ".join(shlex.quote(c) for c in cmd), flush=True)
+    job = campaign_slurm.submit(cmd)
+    print("Submitted batch job %s: tasks %s" % (job, ", ".join(
+        "%d=%s" % (i, rid) for i, rid in enumerate(todo))), flush=True)
+    slurm["arrays"].append({"job_id": job, "run_ids": todo, "script": script, "sbatch": cmd,
+                            "submitted_at": now()})
+    campaign.save()
+    return job
+
+
+def drive_slurm(campaign, results_dir, wait, extra=()):
+    """slurm_submit; with `wait`, then blocks until the campaign's tasks left the queue and
+    finishes what completed. Returns 0 unless it waited and a run is left unfinished."""
+    job = slurm_submit(campaign, results_dir, extra)
+    if not wait:
+        if job:
+            print("follow it with: campaign.py status %s; after the tasks end (or any "
+                  "interruption): campaign.py resume %s" % (campaign.name, campaign.name))
+        return 0
+    campaign_slurm.wait_until_done(campaign.name, slurm_job_ids(campaign))
+    slurm_collect(campaign, results_dir, {})
+    left = [rid for rid, r in campaign.state["runs"].items() if not r.get("finished")]
+    if left:
+        print("campaign %s: %d runs unfinished (%s); continue them with: campaign.py resume %s" %
+              (campaign.name, len(left), ", ".join(left), campaign.name), flush=True)
+        return 1
+    return 0
+
+
 # --- commands --------------------------------------------------------------------------------
 
 
@@ -493,7 +619,13 @@ def cmd_start(args):
     bin_dir = os.path.abspath(args.bin_dir) if args.bin_dir else ""
     campaign.state = {"name": name, "manifest": manifest, "commit": commit, "bin_dir": bin_dir,
                       "cpu": cpu_fingerprint(), "nice": args.nice, "created_at": now(),
-                      "runs": {}, "notes": []}
+                      "runs": {}, "notes": [], "backend": args.backend}
+    if args.backend == "slurm":
+        campaign.state["slurm"] = {"partition": args.partition, "time": args.time,
+                                   "extra": shlex.split(" ".join(args.sbatch)),
+                                   "signal_s": args.signal_s, "arrays": []}
+        print("the Slurm tasks read and write %s: it must be the same path on every node" %
+              campaign.dir, flush=True)
     if bin_dir:
         campaign.state["notes"].append({"at": now(), "note": "binaries from --bin_dir %s, not "
                                         "built from commit %s" % (bin_dir, commit[:12])})
@@ -507,9 +639,20 @@ def cmd_start(args):
         if "threads" in resolved["config"].get("learner", {}) and \
                 "learner.threads" not in run["overrides"]:
             # Binaries whose learner runs on a pool (issue 10): the runs at a time share the
-            # cores. Set at creation, the count is in config.json, so a resume uses the same one
-            # (a run is bit-reproducible for a given thread count).
-            run["overrides"]["learner.threads"] = max(1, (os.cpu_count() or 1) // jobs)
+            # cores (on Slurm: each task has --cpus_per_task of its own). Set at creation, the
+            # count is in config.json, so a resume uses the same one (a run is bit-reproducible
+            # for a given thread count).
+            run["overrides"]["learner.threads"] = (
+                args.cpus_per_task if args.backend == "slurm" else
+                max(1, (os.cpu_count() or 1) // jobs))
+        if args.backend == "slurm":
+            if "memory" not in resolved and not args.mem_mb:
+                raise SystemExit("these binaries' --dry_run has no memory estimate; give --mem_mb")
+            run["cpus"] = int(run["overrides"].get("learner.threads", 1))
+            if run["cpus"] < 1:  # 0: the node's every hardware thread, not the task's CPUs
+                raise SystemExit("%s: the Slurm backend needs learner.threads >= 1 (it is "
+                                 "--cpus-per-task)" % run["run_id"])
+            run["mem_mb"] = args.mem_mb or campaign_slurm.task_mem_mb(resolved["memory"])
         t_max = int(resolved["config"]["t_max"])
         preset_t_max = int(resolved["preset_config"]["t_max"])
         run.update({"t_max": t_max, "preset_t_max": preset_t_max,
@@ -522,6 +665,8 @@ def cmd_start(args):
     campaign.save()
     print("campaign %s: %d runs in %s" % (name, len(campaign.state["runs"]), campaign.dir),
           flush=True)
+    if args.backend == "slurm":
+        return drive_slurm(campaign, args.results_dir, args.wait)
     return drive(campaign, jobs, args.results_dir)
 
 
@@ -539,7 +684,8 @@ def cmd_resume(args):
     refuse_if_running(campaign)
     cpu = cpu_fingerprint()
     unfinished = [rid for rid, r in campaign.state["runs"].items() if not r.get("finished")]
-    if cpu != campaign.state["cpu"]:
+    # Slurm's tasks run on the nodes, not here: their CPUs are in logs/<run_id>.slurm.
+    if cpu != campaign.state["cpu"] and not is_slurm(campaign):
         started = [rid for rid in unfinished
                    if os.path.exists(os.path.join(campaign.run_dir(rid), "config.json"))]
         text = ("CPU changed (%s -> %s, feature flags %s -> %s): %s; the runs under way "
@@ -560,6 +706,9 @@ def cmd_resume(args):
     campaign.state.setdefault("resumes", []).append(
         {"at": now(), "unfinished": len(unfinished)})
     campaign.save()
+    if is_slurm(campaign):
+        return drive_slurm(campaign, args.results_dir, args.wait,
+                           shlex.split(" ".join(args.sbatch)))
     # The start's count by default: the runs' learner threads were chosen for it.
     return drive(campaign, args.jobs or campaign.state.get("jobs") or
                  default_jobs(campaign.state["manifest"], args), args.results_dir)
@@ -590,15 +739,38 @@ def cmd_status(args):
         raise SystemExit("no campaign %s in %s" % (args.name, args.data_root))
     rows = [("run", "state", "t_env", "t_max", "C won", "D won", "self_conf", "env steps/s",
              "ETA")]
+    slurm = is_slurm(campaign)
+    if slurm:
+        rows[0] += ("slurm task",)
+        try:
+            queue = slurm_queue(campaign)
+        except (campaign_slurm.SlurmError, OSError) as e:
+            print("squeue failed, the tasks' states are unknown: %s" % e)
+            queue = None
+        else:
+            slurm_collect(campaign, args.results_dir, queue)
+        ended = campaign_slurm.accounted_tasks(slurm_job_ids(campaign))
+        last_task = {rid: "%s_%d" % (a["job_id"], i) for a in campaign.state["slurm"]["arrays"]
+                     for i, rid in enumerate(a["run_ids"])}
     for rid, run in campaign.state["runs"].items():
         records = read_metrics(os.path.join(campaign.run_dir(rid), "metrics.jsonl"))
         status = read_json(os.path.join(campaign.run_dir(rid), "status.json"), {}) or {}
         state = status.get("state", "").replace("RUN_STATE_", "").lower() or "pending"
-        try:
-            child = int(open(os.path.join(campaign.dir, "logs", rid + ".pid")).read().strip())
-        except (OSError, ValueError):
-            child = 0
-        live = child and pid_alive(child) and b"cadp-train" in read_cmdline(child)
+        if slurm:
+            live = queue is None or rid in queue
+            task = last_task.get(rid)
+            if queue and rid in queue:
+                task_col = "%s %s" % (queue[rid][0], queue[rid][1].lower())
+            elif task:
+                task_col = "%s %s" % (task, ended.get(task, "ended").lower())
+            else:
+                task_col = "-"
+        else:
+            try:
+                child = int(open(os.path.join(campaign.dir, "logs", rid + ".pid")).read().strip())
+            except (OSError, ValueError):
+                child = 0
+            live = child and pid_alive(child) and b"cadp-train" in read_cmdline(child)
         if state == "running" and not live:
             state = "interrupted"
         if run.get("finished"):
@@ -613,7 +785,8 @@ def cmd_status(args):
             eta = duration(max(0, run["t_max"] - t_env) / speed)
         rows.append((rid, state, str(t_env), str(run["t_max"]), fmt(c),
                      fmt(latest(records, "test_d_battle_won_mean")),
-                     fmt(latest(records, "self_confidence")), fmt(speed, "%.0f"), eta))
+                     fmt(latest(records, "self_confidence")), fmt(speed, "%.0f"), eta) +
+                    ((task_col,) if slurm else ()))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
@@ -777,9 +950,29 @@ def main(argv=None):
                    "a build of the campaign's own")
     p.add_argument("--jobs", type=int, default=0, help="runs at a time")
     p.add_argument("--nice", type=int, default=19, help="niceness of the runs (default 19)")
+    p.add_argument("--backend", choices=("local", "slurm"), default="local",
+                   help="run here (default) or submit one Slurm job array (docs/scale-out.md)")
+    slurm = p.add_argument_group("the Slurm backend")
+    slurm.add_argument("--partition", default="", help="sbatch --partition")
+    slurm.add_argument("--time", default="", help="sbatch --time, per task (e.g. 2-00:00:00)")
+    slurm.add_argument("--cpus_per_task", type=int, default=1,
+                       help="learner.threads and sbatch --cpus-per-task of every run whose "
+                       "manifest does not set learner.threads (default 1)")
+    slurm.add_argument("--mem_mb", type=int, default=0,
+                       help="sbatch --mem instead of the estimate from cadp-train --dry_run")
+    slurm.add_argument("--signal_s", type=int, default=campaign_slurm.DEFAULT_SIGNAL_S,
+                       help="checkpoint and requeue this many seconds before --time runs out "
+                       "(default %(default)s)")
     p = sub.add_parser("resume", help="continue every unfinished run from its newest checkpoint")
     p.add_argument("name")
     p.add_argument("--jobs", type=int, default=0)
+    for p in (sub.choices["start"], p):
+        p.add_argument("--sbatch", action="append", default=[], metavar="FLAGS",
+                       help="extra sbatch flags (Slurm backend), e.g. --sbatch='--account=x "
+                       "--qos=long'; repeatable (resume: for this submission only)")
+        p.add_argument("--wait", action="store_true",
+                       help="Slurm backend: wait for the tasks to leave the queue, then finish "
+                       "the completed runs (exit 1 if any is left unfinished)")
     p = sub.add_parser("status", help="a table of the runs")
     p.add_argument("name")
     p = sub.add_parser("report", help="docs/results.md tables and PNGs from docs/results/runs")

@@ -21,6 +21,9 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "container: builds and runs the image with podman "
                             "(scripts/container-test, minutes); runs only with -m container or "
                             "CADP_CONTAINER_TEST=1")
+    config.addinivalue_line("markers", "slurm: a campaign on a real single-node Slurm "
+                            "(scripts/slurm-local, about 2 minutes); runs only with -m slurm or "
+                            "CADP_SLURM_TEST=1")
     config.addinivalue_line("markers", "learning: short real training runs (CTest's `learning` "
                             "label's counterpart: the 5-minute budget of design section 8); "
                             "-m \"not learning\" leaves them out")

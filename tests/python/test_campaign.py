@@ -35,6 +35,23 @@ def records(path):
         return [json.loads(line) for line in f]
 
 
+def assert_same_run(a_dir, b_dir, rid):
+    """Two results copies of a run hold the same config.json and the same metrics.jsonl records,
+    key for key in the same order, equal in every key but the wall-clock ones; returns how many
+    values were compared."""
+    with open(a_dir / "config.json") as fa, open(b_dir / "config.json") as fb:
+        assert json.load(fa) == json.load(fb), rid
+    a, b = records(a_dir / "metrics.jsonl"), records(b_dir / "metrics.jsonl")
+    assert len(a) == len(b) > 5, rid
+    compared = 0
+    for i, (ra, rb) in enumerate(zip(a, b)):
+        assert list(ra) == list(rb), (rid, i)  # the same keys in the same order
+        for key in set(ra) - WALL_CLOCK_KEYS:
+            assert ra[key] == rb[key], "%s line %d: %s %r != %r" % (rid, i, key, ra[key], rb[key])
+            compared += 1
+    return compared
+
+
 def archive_entries(path):
     """{name: raw data bytes} of a TensorArchive (core/nn/serialize.h)."""
     with open(path, "rb") as f:
@@ -127,16 +144,8 @@ def test_a_campaign_killed_mid_way_resumes_bit_exactly(tmp_path):
     compared = 0
     for rid in run_ids:
         a_dir, b_dir = whole / "results" / NAME / rid, cut / "results" / NAME / rid
-        with open(a_dir / "config.json") as fa, open(b_dir / "config.json") as fb:
-            assert json.load(fa) == json.load(fb), rid
-        a, b = records(a_dir / "metrics.jsonl"), records(b_dir / "metrics.jsonl")
-        assert len(a) == len(b) > 5, rid
-        for i, (ra, rb) in enumerate(zip(a, b)):
-            assert list(ra) == list(rb), (rid, i)  # the same keys in the same order
-            for key in set(ra) - WALL_CLOCK_KEYS:
-                assert ra[key] == rb[key], "%s line %d: %s %r != %r" % (rid, i, key, ra[key],
-                                                                       rb[key])
-                compared += 1
+        a = records(a_dir / "metrics.jsonl")
+        compared += assert_same_run(a_dir, b_dir, rid)
         # Tests in the last records: CADP evaluates C and D, the baseline one block.
         keys = ("test_c_battle_won_mean", "test_d_battle_won_mean") if "cadp" in rid else (
             "test_battle_won_mean",)
@@ -239,9 +248,10 @@ def test_a_resume_keeps_the_manifest_order_and_finishes_started_runs_first(tmp_p
     assert module.pending_runs(campaign) == [started, "qmix-combat-3m-s1", "vdn-combat-3m-s2"]
 
 
-def test_cadp_train_dry_run_prints_the_memory_estimate():
+def test_cadp_train_dry_run_prints_the_memory_estimate_slurm_sizes_tasks_by():
     """--dry_run's "memory" is EstimateRunMemory's (the replay buffer exactly: combat/3m has 3
-    agents, obs 30, state 48, 9 actions, 61 slots a 60-step episode, as run_test.cc checks)."""
+    agents, obs 30, state 48, 9 actions, 61 slots a 60-step episode, as run_test.cc checks), and
+    campaign.py --backend slurm asks sbatch --mem for three buffers, the rest once and a base."""
     out = subprocess.run([os.path.join(BIN_DIR, "cadp-train"), "--preset", "qmix", "--scenario",
                           "combat/3m", "--set", "learner.buffer_size=64", "--dry_run"],
                          capture_output=True, text=True, timeout=60, check=True).stdout
@@ -251,3 +261,9 @@ def test_cadp_train_dry_run_prints_the_memory_estimate():
     assert memory["batch_bytes"] > 0 and memory["parameter_bytes"] > 0
     assert memory["total_bytes"] == (memory["replay_bytes"] + memory["batch_bytes"] +
                                      memory["parameter_bytes"])
+    sys.path.insert(0, os.path.join(ROOT, "bench"))
+    import campaign_slurm
+    mib = 1 << 20
+    assert campaign_slurm.task_mem_mb(memory) == -(-(
+        3 * memory["replay_bytes"] + memory["batch_bytes"] + memory["parameter_bytes"] +
+        256 * mib) // mib)
