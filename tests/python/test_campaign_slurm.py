@@ -11,9 +11,11 @@ About 2 minutes on the 2-core development machine, so the default run skips it; 
 """
 import json
 import os
+import pathlib
 import shutil
 import subprocess
 import sys
+import tempfile
 
 import pytest
 
@@ -41,7 +43,8 @@ def slurm_cluster(request, tmp_path, monkeypatch):
                     ", ".join(missing))
     if os.geteuid() != 0:
         pytest.skip("scripts/slurm-local needs root (slurmd starts the jobs as their users)")
-    cluster = tmp_path / "slurm"
+    # Not below tmp_path: the daemons' Unix sockets live in it, and their paths are short.
+    cluster = pathlib.Path(tempfile.mkdtemp(prefix="cadp-slurm.", dir="/tmp"))
     started = subprocess.run([SLURM_LOCAL, "start", str(cluster)], capture_output=True,
                              text=True, timeout=120)
     try:
@@ -57,6 +60,7 @@ def slurm_cluster(request, tmp_path, monkeypatch):
                 with open(logs / name) as f:
                     print("%s (last lines):\n%s" % (name, "".join(f.readlines()[-15:])))
         subprocess.run([SLURM_LOCAL, "stop", str(cluster)], timeout=120)
+        shutil.rmtree(cluster, ignore_errors=True)  # a start that failed leaves no slurm.conf
 
 
 def squeue():
