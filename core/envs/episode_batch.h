@@ -19,6 +19,7 @@
 #ifndef CADP_CORE_ENVS_EPISODE_BATCH_H_
 #define CADP_CORE_ENVS_EPISODE_BATCH_H_
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
