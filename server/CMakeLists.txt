@@ -1,5 +1,6 @@
 # gRPC services: translate proto <-> core, validate, map absl::Status -> grpc::Status.
 add_library(cadp_server_lib
+  auth.cc
   convert.cc
   environment_pool.cc
   environment_service.cc
@@ -7,6 +8,7 @@ add_library(cadp_server_lib
   policy_service.cc
   run_manager.cc
   server.cc
+  server_credentials.cc
   training_service.cc
 )
 target_link_libraries(cadp_server_lib PUBLIC cadp_runtime cadp_envs cadp_api gRPC::grpc++
@@ -18,7 +20,9 @@ target_link_libraries(cadp-server PRIVATE cadp_server_lib absl::flags absl::flag
 cadp_warnings(cadp-server)
 
 if(CADP_BUILD_TESTS)
-  cadp_test(NAME server_test SOURCES environment_pool_test.cc executor_test.cc
+  cadp_test(NAME server_test SOURCES auth_test.cc environment_pool_test.cc executor_test.cc
             LIBS cadp_server_lib
             LABELS server)
+  # auth_test lists the protos to check that each of their methods has a role.
+  target_compile_definitions(server_test PRIVATE CADP_PROTO_DIR="${PROJECT_SOURCE_DIR}/protos")
 endif()

@@ -20,8 +20,20 @@
 #include "server/server.h"
 
 ABSL_FLAG(std::string, address, "127.0.0.1:50051",
-          "host:port to listen on (port 0 picks a free one). Binding beyond loopback, e.g. "
-          "0.0.0.0:50051, exposes an unauthenticated server: do it consciously.");
+          "host:port to listen on (port 0 picks a free one). Beyond loopback (e.g. 0.0.0.0:50051) "
+          "the server refuses to start without --auth_token_file or --tls_client_ca, unless "
+          "--insecure_listen.");
+ABSL_FLAG(std::string, tls_cert, "",
+          "PEM certificate chain of the server: with --tls_key, clients connect over TLS.");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert.");
+ABSL_FLAG(std::string, tls_client_ca, "",
+          "PEM CA certificate(s): mutual TLS, every client must present a certificate it signed.");
+ABSL_FLAG(std::string, auth_token_file, "",
+          "File of '<role> <token>' lines ('#' comments; roles admin and read): every call but "
+          "health then needs 'authorization: Bearer <token>' metadata (docs/api.md, Security).");
+ABSL_FLAG(bool, insecure_listen, false,
+          "Listen beyond loopback without tokens or mutual TLS: anyone who reaches the port may "
+          "create, delete and read runs.");
 ABSL_FLAG(std::string, data_dir, "./var/cadp", "Directory for runs, metrics and checkpoints.");
 ABSL_FLAG(int, max_environments, 1024,
           "Most environments open at once (RESOURCE_EXHAUSTED beyond).");
@@ -48,7 +60,9 @@ ABSL_FLAG(
     "Seconds calls in flight may take to finish after SIGTERM (keep under docker stop's 10).");
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage("cadp-server [--address=HOST:PORT] [--data_dir=DIR] ...");
+  absl::SetProgramUsageMessage(
+      "cadp-server [--address=HOST:PORT] [--data_dir=DIR] [--tls_cert=PEM --tls_key=PEM "
+      "[--tls_client_ca=PEM]] [--auth_token_file=FILE] ...");
   absl::ParseCommandLine(argc, argv);
   auto level = cadp::ParseLogSeverity(absl::GetFlag(FLAGS_log_level));
   if (!level.ok()) {
@@ -81,14 +95,20 @@ int main(int argc, char** argv) {
   options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
   options.rpc_threads = absl::GetFlag(FLAGS_rpc_threads);
   options.rpc_queue = absl::GetFlag(FLAGS_rpc_queue);
+  options.security.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
+  options.security.tls_key_file = absl::GetFlag(FLAGS_tls_key);
+  options.security.tls_client_ca_file = absl::GetFlag(FLAGS_tls_client_ca);
+  options.security.auth_token_file = absl::GetFlag(FLAGS_auth_token_file);
+  options.insecure_listen = absl::GetFlag(FLAGS_insecure_listen);
   auto server = cadp::CadpServer::Start(options);
   if (!server.ok()) {
     std::cerr << "cadp-server: " << server.status().message() << "\n";
     return 1;
   }
   // One stdout line, flushed, so scripts and tests can read the bound port.
-  std::printf("cadp-server listening on %s (data dir %s)\n", (*server)->address().c_str(),
-              options.data_dir.c_str());
+  std::printf("cadp-server listening on %s (data dir %s%s%s)\n", (*server)->address().c_str(),
+              options.data_dir.c_str(), options.security.tls() ? ", TLS" : "",
+              options.security.auth_token_file.empty() ? "" : ", tokens");
   std::fflush(stdout);
 
   std::thread watcher([&] {

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <system_error>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "core/util/logging.h"
@@ -15,6 +16,28 @@
 #include "server/training_service.h"
 
 namespace cadp {
+namespace {
+
+// 127.0.0.0/8, ::1 and localhost: only this machine can connect.
+bool IsLoopbackHost(absl::string_view host) {
+  return host == "localhost" || absl::StartsWith(host, "127.") || host == "[::1]";
+}
+
+// Beyond loopback, anyone who reaches the port could create, delete and read runs: the server
+// wants tokens or mutual TLS there, or --insecure_listen to say it is meant.
+absl::Status CheckExposure(const ServerOptions& options) {
+  const absl::string_view host =
+      absl::string_view(options.address).substr(0, options.address.rfind(':'));
+  const bool authenticated =
+      !options.security.auth_token_file.empty() || !options.security.tls_client_ca_file.empty();
+  if (authenticated || options.insecure_listen || IsLoopbackHost(host)) return absl::OkStatus();
+  return absl::FailedPreconditionError(absl::StrCat(
+      "refusing to listen on ", options.address,
+      " without tokens or mutual TLS (anyone who reaches it could create, delete and read "
+      "runs): give --auth_token_file (and --tls_cert/--tls_key), or --insecure_listen"));
+}
+
+}  // namespace
 
 struct CadpServer::Services {
   Services(EnvironmentPool* pool, RunManager* runs, Executor* executor,
@@ -46,6 +69,10 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
     return absl::InvalidArgumentError(absl::StrCat(
         "--address must be host:port (e.g. 127.0.0.1:50051), got '", options.address, "'"));
   }
+  if (const absl::Status exposed = CheckExposure(options); !exposed.ok()) return exposed;
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
+      MakeServerCredentials(options.security);
+  if (!credentials.ok()) return credentials.status();
   std::error_code ec;
   std::filesystem::create_directories(std::filesystem::path(options.data_dir) / "runs", ec);
   if (ec) {
@@ -79,7 +106,7 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int selected_port = 0;
-  builder.AddListeningPort(options.address, grpc::InsecureServerCredentials(), &selected_port);
+  builder.AddListeningPort(options.address, *credentials, &selected_port);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(&server->services_->environment);
@@ -87,8 +114,11 @@ absl::StatusOr<std::unique_ptr<CadpServer>> CadpServer::Start(const ServerOption
   builder.RegisterService(&server->services_->training);
   server->server_ = builder.BuildAndStart();
   if (server->server_ == nullptr || selected_port == 0) {
-    return absl::UnavailableError(
-        absl::StrCat("cannot listen on ", options.address, " (in use, or not a local address?)"));
+    return absl::UnavailableError(absl::StrCat(
+        "cannot listen on ", options.address,
+        options.security.tls() ? " (in use, not a local address, or a TLS key that does "
+                                 "not match its certificate?)"
+                               : " (in use, or not a local address?)"));
   }
   server->address_ = absl::StrCat(options.address.substr(0, colon), ":", selected_port);
   server->server_->GetHealthCheckService()->SetServingStatus(true);

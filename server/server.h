@@ -26,6 +26,7 @@
 #include "server/environment_pool.h"
 #include "server/executor.h"
 #include "server/run_manager.h"
+#include "server/server_credentials.h"
 
 namespace cadp {
 
@@ -50,12 +51,19 @@ struct ServerOptions {
   // for one; a call beyond both is RESOURCE_EXHAUSTED.
   int rpc_threads = 8;
   int rpc_queue = 64;
+  // TLS and tokens (server_credentials.h); none by default.
+  SecurityOptions security;
+  // Listen beyond loopback without tokens or mutual TLS: refused unless this is set.
+  bool insecure_listen = false;
 };
 
 class CadpServer {
  public:
-  // Creates the data dir if needed and starts serving. INVALID_ARGUMENT for bad options,
-  // UNAVAILABLE when the address cannot be bound, PERMISSION_DENIED for an unwritable data dir.
+  // Creates the data dir if needed and starts serving. INVALID_ARGUMENT for bad options (TLS
+  // and token files included, see MakeServerCredentials), NOT_FOUND for an unreadable TLS or
+  // token file, FAILED_PRECONDITION for a non-loopback address without tokens or mutual TLS
+  // (unless insecure_listen), UNAVAILABLE when the address cannot be bound, PERMISSION_DENIED
+  // for an unwritable data dir.
   static absl::StatusOr<std::unique_ptr<CadpServer>> Start(const ServerOptions& options);
 
   ~CadpServer();
