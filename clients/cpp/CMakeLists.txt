@@ -10,13 +10,14 @@ add_library(cadp_decentralized_policy decentralized_policy.cc)
 target_link_libraries(cadp_decentralized_policy PUBLIC cadp_client cadp_agents)
 cadp_warnings(cadp_decentralized_policy)
 
-# cadpctl (clients/cpp/cadpctl/): its command table and parser, then one file per command group.
-add_library(cadpctl_command cadpctl/command.cc)
+# cadpctl (clients/cpp/cadpctl/): its command table, parser and output, then one file per command
+# group.
+add_library(cadpctl_command cadpctl/command.cc cadpctl/output.cc)
 target_link_libraries(cadpctl_command PUBLIC cadp_client cadp_util absl::flags_marshalling
                       absl::str_format absl::strings absl::time)
 cadp_warnings(cadpctl_command)
 
-add_executable(cadpctl cadpctl/main.cc cadpctl/output.cc cadpctl/health.cc
+add_executable(cadpctl cadpctl/main.cc cadpctl/health.cc
                cadpctl/environments.cc cadpctl/runs.cc cadpctl/policy.cc cadpctl/export.cc)
 # cadpctl env-script runs the scripted baselines in-process, so the tool also links the simulator;
 # policy-q runs an exported policy file.

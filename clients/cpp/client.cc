@@ -1,5 +1,9 @@
 #include "clients/cpp/client.h"
 
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+
 #include "absl/strings/str_cat.h"
 #include "core/util/status_macros.h"
 #include "grpcpp/create_channel.h"
@@ -14,16 +18,66 @@ absl::Status FromGrpc(const grpc::Status& s) {
   return absl::Status(static_cast<absl::StatusCode>(s.error_code()), s.error_message());
 }
 
+absl::StatusOr<std::string> ReadPemFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  if (in) text << in.rdbuf();
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
+  return text.str();
+}
+
 }  // namespace
 
-Client::Client(const std::string& address, absl::Duration timeout) : timeout_(timeout) {
+namespace {
+
+ClientOptions WithTimeout(absl::Duration timeout) {
+  ClientOptions options;
+  options.timeout = timeout;
+  return options;
+}
+
+}  // namespace
+
+Client::Client(const std::string& address, absl::Duration timeout)
+    : Client(address, WithTimeout(timeout), grpc::InsecureChannelCredentials()) {}
+
+Client::Client(const std::string& address, const ClientOptions& options,
+               std::shared_ptr<grpc::ChannelCredentials> credentials)
+    : timeout_(options.timeout) {
+  std::string token = options.token;
+  if (const char* from_environment = std::getenv("CADP_TOKEN");
+      token.empty() && from_environment != nullptr) {
+    token = from_environment;
+  }
+  if (!token.empty()) authorization_ = absl::StrCat("Bearer ", token);
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
-  channel_ = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  channel_ = grpc::CreateCustomChannel(address, std::move(credentials), args);
   environment_ = v1::EnvironmentService::NewStub(channel_);
   policy_ = v1::PolicyService::NewStub(channel_);
   training_ = v1::TrainingService::NewStub(channel_);
   health_ = grpc::health::v1::Health::NewStub(channel_);
+}
+
+absl::StatusOr<std::unique_ptr<Client>> Client::Create(const std::string& address,
+                                                       const ClientOptions& options) {
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
+    return absl::InvalidArgumentError("a TLS client certificate and its key go together");
+  }
+  if (options.tls_ca_file.empty()) {
+    if (!options.tls_cert_file.empty()) {
+      return absl::InvalidArgumentError("a TLS client certificate needs the CA file too");
+    }
+    return std::unique_ptr<Client>(
+        new Client(address, options, grpc::InsecureChannelCredentials()));
+  }
+  grpc::SslCredentialsOptions ssl;
+  ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPemFile(options.tls_ca_file));
+  if (!options.tls_cert_file.empty()) {
+    ASSIGN_OR_RETURN(ssl.pem_cert_chain, ReadPemFile(options.tls_cert_file));
+    ASSIGN_OR_RETURN(ssl.pem_private_key, ReadPemFile(options.tls_key_file));
+  }
+  return std::unique_ptr<Client>(new Client(address, options, grpc::SslCredentials(ssl)));
 }
 
 std::unique_ptr<grpc::ClientContext> Client::NewContext() const { return NewContext(timeout_); }
@@ -33,6 +87,7 @@ std::unique_ptr<grpc::ClientContext> Client::NewContext(absl::Duration timeout) 
   if (timeout != absl::InfiniteDuration()) {
     ctx->set_deadline(absl::ToChronoTime(absl::Now() + timeout));
   }
+  if (!authorization_.empty()) ctx->AddMetadata("authorization", authorization_);
   return ctx;
 }
 

@@ -41,6 +41,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/channel.h"
 #include "grpcpp/client_context.h"
+#include "grpcpp/security/credentials.h"
 #include "grpcpp/support/sync_stream.h"
 
 namespace cadp {
@@ -82,11 +83,11 @@ struct ActOptions {
 // One Act reply, decoded.
 struct ActResult {
   int envs = 0, n_agents = 0, n_actions = 0, heads = 0;
-  std::vector<int32_t> actions;  // [B * N], env-major
-  std::vector<float> q_values;   // [B, N, n_actions] when requested, else empty
+  std::vector<int32_t> actions;     // [B * N], env-major
+  std::vector<float> q_values;      // [B, N, n_actions] when requested, else empty
   std::vector<float> action_probs;  // [B, N, n_actions] when requested, else empty
-  std::vector<float> attention;  // [B, heads, N, N] when requested (CADP agents), else empty
-  bool stepped = false;          // `batch` holds the environments after the step
+  std::vector<float> attention;     // [B, heads, N, N] when requested (CADP agents), else empty
+  bool stepped = false;             // `batch` holds the environments after the step
   EnvBatch batch;
 };
 
@@ -145,10 +146,37 @@ class RunEventStream {
   absl::Status status_;
 };
 
+// How a Client connects and authenticates (docs/api.md, Security).
+struct ClientOptions {
+  // Every call's deadline (Evaluate and WatchRun take their own).
+  absl::Duration timeout = absl::Seconds(10);
+  // PEM CA certificate(s) that signed the server's certificate: connects over TLS when set.
+  std::string tls_ca_file;
+  // PEM client certificate and key, for a server with mutual TLS (--tls_client_ca).
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  // Sent as `authorization: Bearer <token>` with every call; empty: the CADP_TOKEN environment
+  // variable's value, if any.
+  std::string token;
+};
+
 class Client {
  public:
-  // Connects lazily to `address` (host:port); `timeout` is every call's deadline.
+  // Connects lazily to `address` (host:port) without TLS, with CADP_TOKEN's token if that is
+  // set; `timeout` is every call's deadline.
   explicit Client(const std::string& address, absl::Duration timeout = absl::Seconds(10));
+  // Connects lazily to `address` with `options` (TLS files are read here). NOT_FOUND for a TLS
+  // file that cannot be read, INVALID_ARGUMENT for a client certificate without its key (or the
+  // reverse) or without a CA file.
+  //
+  // Example:
+  //   cadp::ClientOptions options;
+  //   options.tls_ca_file = "ca.pem";
+  //   options.token = "3f9c...";  // or CADP_TOKEN
+  //   ASSIGN_OR_RETURN(std::unique_ptr<cadp::Client> client,
+  //                    cadp::Client::Create("cadp.example.org:50051", options));
+  static absl::StatusOr<std::unique_ptr<Client>> Create(const std::string& address,
+                                                        const ClientOptions& options);
 
   // "SERVING", "NOT_SERVING", ... of the server (empty service) or one service.
   absl::StatusOr<std::string> Health(const std::string& service = "");
@@ -248,7 +276,11 @@ class Client {
   std::unique_ptr<grpc::ClientContext> NewContext(absl::Duration timeout) const;
 
  private:
+  Client(const std::string& address, const ClientOptions& options,
+         std::shared_ptr<grpc::ChannelCredentials> credentials);
+
   absl::Duration timeout_;
+  std::string authorization_;  // "Bearer <token>", or empty
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::EnvironmentService::Stub> environment_;
   std::unique_ptr<v1::PolicyService::Stub> policy_;

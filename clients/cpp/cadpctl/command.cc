@@ -1,6 +1,7 @@
 #include "clients/cpp/cadpctl/command.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <optional>
 #include <set>
 #include <utility>
@@ -11,6 +12,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/time.h"
+#include "clients/cpp/cadpctl/output.h"
 #include "core/util/logging.h"
 
 namespace cadp::cadpctl {
@@ -162,6 +164,12 @@ const std::vector<FlagSpec>& CommonFlags() {
   static const std::vector<FlagSpec>* flags = new std::vector<FlagSpec>{
       {"address", FlagType::kString, "127.0.0.1:50051", "HOST:PORT", "cadp-server host:port"},
       {"timeout_s", FlagType::kDouble, "30", "SECONDS", "deadline of each call in seconds"},
+      {"tls_ca", FlagType::kString, "", "PEM",
+       "CA certificate of the server's TLS certificate: connect over TLS"},
+      {"tls_cert", FlagType::kString, "", "PEM", "client certificate, for mutual TLS"},
+      {"tls_key", FlagType::kString, "", "PEM", "key of --tls_cert"},
+      {"token", FlagType::kString, "", "TOKEN",
+       "sent as 'authorization: Bearer TOKEN' (default: $CADP_TOKEN)"},
   };
   return *flags;
 }
@@ -213,7 +221,16 @@ const std::vector<std::string>& Invocation::List(const std::string& name) const 
 
 Client& Invocation::client() {
   if (client_ == nullptr) {
-    client_ = std::make_unique<Client>(String("address"), absl::Seconds(Double("timeout_s")));
+    ClientOptions options;
+    options.timeout = absl::Seconds(Double("timeout_s"));
+    options.tls_ca_file = String("tls_ca");
+    options.tls_cert_file = String("tls_cert");
+    options.tls_key_file = String("tls_key");
+    options.token = String("token");
+    absl::StatusOr<std::unique_ptr<Client>> created = Client::Create(String("address"), options);
+    // Every handler starts with client(): a TLS file it cannot read ends the command here.
+    if (!created.ok()) std::exit(Fail(created.status()));
+    client_ = *std::move(created);
   }
   return *client_;
 }

@@ -4,7 +4,8 @@
 // it takes and the handler that runs it. Each command group (health.cc, environments.cc, runs.cc,
 // policy.cc, export.cc) returns its rows; main.cc joins them into the table, parses the command
 // line against it and runs the handler. A command accepts only its own flags and the common ones
-// (--address, --timeout_s); any other flag is a usage error that names the commands taking it.
+// (--address, --timeout_s, and --tls_ca, --tls_cert, --tls_key, --token for a secured server);
+// any other flag is a usage error that names the commands taking it.
 //
 // Why a hand parser rather than ABSL_FLAG: absl flags are one process-wide namespace, so every
 // command accepted every flag (`cadpctl health --episodes 3` ran), and a per-command --help
@@ -63,7 +64,8 @@ struct CommandGroup {
   std::vector<Command> commands;
 };
 
-// The flags that every command takes (the server's address and each call's deadline).
+// The flags that every command takes (the server's address, each call's deadline, TLS files and
+// the token).
 const std::vector<FlagSpec>& CommonFlags();
 
 // A parsed command line: the command, its positional arguments and the value of each of its

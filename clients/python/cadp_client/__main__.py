@@ -229,6 +229,11 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--address", default=DEFAULT_ADDRESS, help="server host:port")
     parser.add_argument("--timeout", type=float, default=30.0, help="deadline per call, seconds")
+    parser.add_argument("--tls_ca", help="PEM CA of the server's certificate: connect over TLS")
+    parser.add_argument("--tls_cert", help="PEM client certificate, for mutual TLS")
+    parser.add_argument("--tls_key", help="PEM key of --tls_cert")
+    parser.add_argument("--token", help="sent as 'authorization: Bearer TOKEN' "
+                        "(default: $CADP_TOKEN)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("scenarios", help="list scenarios")
     p.add_argument("--prefix", default="")
@@ -288,7 +293,8 @@ def main(argv=None) -> int:
     p.set_defaults(run=_export)
     args = parser.parse_args(argv)
     try:
-        with Client(args.address, timeout=args.timeout) as client:
+        with Client(args.address, timeout=args.timeout, ca_file=args.tls_ca,
+                    cert_file=args.tls_cert, key_file=args.tls_key, token=args.token) as client:
             return args.run(client, args)
     except CadpError as e:
         print("error: %s" % e, file=sys.stderr)

@@ -4,6 +4,8 @@ The values it returns (Batch, EnvSpec, Scenario, ...) and CadpError are defined 
 cadp_client.types, Run in cadp_client.runs; `from cadp_client.client import Batch` (and the other
 names that were defined here before) still works.
 """
+import collections
+import os
 from typing import Dict, List, Optional, Sequence
 
 import grpc
@@ -75,20 +77,79 @@ class Environments:
         self.close()
 
 
+class _CallDetails(collections.namedtuple(
+        "_CallDetails", ("method", "timeout", "metadata", "credentials", "wait_for_ready",
+                         "compression")), grpc.ClientCallDetails):
+    pass
+
+
+class _BearerToken(grpc.UnaryUnaryClientInterceptor, grpc.UnaryStreamClientInterceptor,
+                   grpc.StreamUnaryClientInterceptor, grpc.StreamStreamClientInterceptor):
+    """Adds `authorization: Bearer <token>` to every call, over plain and TLS channels alike
+    (grpc's call credentials would need TLS)."""
+
+    def __init__(self, token: str):
+        self._metadata = ("authorization", "Bearer " + token)
+
+    def _details(self, d):
+        return _CallDetails(d.method, d.timeout, list(d.metadata or []) + [self._metadata],
+                            d.credentials, d.wait_for_ready, d.compression)
+
+    def intercept_unary_unary(self, continuation, details, request):
+        return continuation(self._details(details), request)
+
+    def intercept_unary_stream(self, continuation, details, request):
+        return continuation(self._details(details), request)
+
+    def intercept_stream_unary(self, continuation, details, requests):
+        return continuation(self._details(details), requests)
+
+    def intercept_stream_stream(self, continuation, details, requests):
+        return continuation(self._details(details), requests)
+
+
+def _read(path: str) -> bytes:
+    with open(path, "rb") as f:
+        return f.read()
+
+
 class Client:
     """A connection to a cadp-server. Every call has a deadline (`timeout` seconds).
 
+    With `ca_file` (the PEM CA that signed the server's certificate) it connects over TLS, with
+    `cert_file` and `key_file` it presents a client certificate (a server with --tls_client_ca);
+    `token` (default: the CADP_TOKEN environment variable) goes with every call as
+    `authorization: Bearer <token>`.
+
     >>> with Client("127.0.0.1:50051") as client:
     ...     print([s.name for s in client.scenarios("matrix/")])
+    >>> with Client("cadp.example.org:50051", ca_file="ca.pem", token="3f9c...") as client:
+    ...     print(client.runs())
     """
 
     def __init__(self, address: str = DEFAULT_ADDRESS, timeout: float = 10.0,
-                 max_message_bytes: int = 64 << 20):
+                 max_message_bytes: int = 64 << 20, ca_file: Optional[str] = None,
+                 cert_file: Optional[str] = None, key_file: Optional[str] = None,
+                 token: Optional[str] = None):
         self.address = address
         self.timeout = timeout
-        self._channel = grpc.insecure_channel(address, options=[
-            ("grpc.max_receive_message_length", max_message_bytes),
-            ("grpc.max_send_message_length", max_message_bytes)])
+        options = [("grpc.max_receive_message_length", max_message_bytes),
+                   ("grpc.max_send_message_length", max_message_bytes)]
+        if bool(cert_file) != bool(key_file):
+            raise ValueError("cert_file and key_file go together")
+        if ca_file:
+            credentials = grpc.ssl_channel_credentials(
+                root_certificates=_read(ca_file),
+                private_key=_read(key_file) if key_file else None,
+                certificate_chain=_read(cert_file) if cert_file else None)
+            self._channel = grpc.secure_channel(address, credentials, options=options)
+        elif cert_file:
+            raise ValueError("a client certificate needs ca_file (TLS)")
+        else:
+            self._channel = grpc.insecure_channel(address, options=options)
+        token = token or os.environ.get("CADP_TOKEN")
+        if token:
+            self._channel = grpc.intercept_channel(self._channel, _BearerToken(token))
         self._env = pb.environment_pb2_grpc.EnvironmentServiceStub(self._channel)
         self._policy = pb.policy_pb2_grpc.PolicyServiceStub(self._channel)
         self._training = pb.training_pb2_grpc.TrainingServiceStub(self._channel)
