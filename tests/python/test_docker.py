@@ -199,3 +199,45 @@ def runtime_closure(packages):
                 names.add(line.split(":")[0])
         _closure_cache[packages] = names
     return _closure_cache[packages]
+
+
+ENTRYPOINT = os.path.join(ROOT, "docker", "entrypoint.sh")
+
+
+def run_entrypoint(tmp_path, *args, env=None):
+    """docker/entrypoint.sh with a stand-in cadp-server on PATH that prints its arguments."""
+    stub = tmp_path / "cadp-server"
+    stub.write_text('#!/bin/sh\necho "cadp-server $*"\n')
+    stub.chmod(0o755)
+    environment = {"PATH": "%s:/usr/bin:/bin" % tmp_path, **(env or {})}
+    return subprocess.run(["/bin/sh", ENTRYPOINT, *args], capture_output=True, text=True,
+                          env=environment, timeout=30)
+
+
+def test_entrypoint_requires_a_token_file(tmp_path):
+    default = ["--address=0.0.0.0:50051", "--data_dir=/var/lib/cadp"]
+    refused = run_entrypoint(tmp_path, *default,
+                             env={"CADP_TOKEN_FILE": str(tmp_path / "missing")})
+    assert refused.returncode == 2 and refused.stdout == ""
+    lines = refused.stderr.strip().splitlines()
+    assert len(lines) == 1 and "refusing to start without a token file" in lines[0], lines
+    assert str(tmp_path / "missing") in lines[0]
+
+    tokens = tmp_path / "tokens"
+    tokens.write_text("admin 0123456789abcdef0123\n")
+    ok = run_entrypoint(tmp_path, *default, env={"CADP_TOKEN_FILE": str(tokens)})
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.split() == ["cadp-server", "--auth_token_file=%s" % tokens, *default]
+    # Said out loud, the server may still run without the file.
+    insecure = run_entrypoint(tmp_path, *default, "--insecure_listen",
+                              env={"CADP_TOKEN_FILE": str(tmp_path / "missing")})
+    assert insecure.returncode == 0 and "--auth_token_file" not in insecure.stdout
+
+
+def test_image_entrypoint_and_compose_secret():
+    instructions = dockerfile_instructions()
+    assert 'ENTRYPOINT ["/usr/bin/tini", "--", "/usr/local/bin/cadp-entrypoint"]' in instructions
+    assert "COPY docker/entrypoint.sh /usr/local/bin/cadp-entrypoint" in instructions
+    compose = open(os.path.join(ROOT, "docker", "compose.yaml")).read()
+    assert re.search(r"secrets:\n\s+- cadp_tokens\n", compose)
+    assert re.search(r"cadp_tokens:\n\s+file: \.\./var/cadp_tokens", compose)
