@@ -19,11 +19,8 @@ void BuildCriticInputs(CriticInput input, bool death_mask, const EpisodeBatch& b
       const float* state = batch.state.data() + bt * S;
       for (int i = 0; i < N; ++i) {
         const nn::Index row = (static_cast<nn::Index>(t) * B + b) * N + i;
-        const uint8_t* avail = batch.avail_actions.data() + (bt * N + i) * A;
-        bool dead = avail[0] != 0;
-        for (int a = 1; a < A && dead; ++a) dead = avail[a] == 0;
         (*x)(row, S + (with_obs ? O : 0) + i) = T(1);
-        if (death_mask && dead) continue;
+        if (death_mask && IsDeadAgent(batch.avail_actions.data() + (bt * N + i) * A, A)) continue;
         for (int f = 0; f < S; ++f) (*x)(row, f) = state[f];
         if (with_obs) {
           const float* obs = batch.obs.data() + (bt * N + i) * O;

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "core/envs/episode_batch.h"
 #include "core/nn/gemm.h"
 #include "core/util/logging.h"
 #include "core/util/status_macros.h"
@@ -189,11 +190,7 @@ absl::Status Policy::Step(ExecutionMode mode, absl::Span<const float> obs,
       ws.logits.resize(N);
       if (mask_dead) {
         ws.alive.resize(rows);
-        for (size_t r = 0; r < rows; ++r) {
-          bool other = false;
-          for (int a = 1; a < A; ++a) other = other || avail_actions[r * A + a] != 0;
-          ws.alive[r] = other || avail_actions[r * A] == 0;
-        }
+        for (size_t r = 0; r < rows; ++r) ws.alive[r] = !IsDeadAgent(&avail_actions[r * A], A);
       }
       const float scale = 1.0f / std::sqrt(static_cast<float>(D));
       for (int g = 0; g < E; ++g) {

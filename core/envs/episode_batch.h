@@ -25,6 +25,15 @@
 
 namespace cadp {
 
+// SMAC's rule for one agent's avail_actions row: dead when only its no-op (action 0) is available.
+inline bool IsDeadAgent(const uint8_t* avail, int n_actions) {
+  if (avail[0] == 0) return false;
+  for (int a = 1; a < n_actions; ++a) {
+    if (avail[a] != 0) return false;
+  }
+  return true;
+}
+
 struct EpisodeBatch {
   int batch_size = 0;  // B
   int max_t = 0;       // T: transitions per episode (slots are T + 1)

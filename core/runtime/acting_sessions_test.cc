@@ -4,10 +4,12 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "core/agents/agent_network.h"
 #include "gtest/gtest.h"
 
@@ -415,6 +417,13 @@ TEST(ActingSessionsTest, OverlappingConcurrentCallsNeitherDeadlockNorRace) {
   const auto obs = Observations(2, 0);
   std::vector<std::thread> threads;
   std::atomic<int> failures{0};
+  absl::Mutex first_mu;
+  std::string first_error;  // the first refusal's status, for the failure message
+  const auto fail = [&](const absl::Status& st) {
+    ++failures;
+    absl::MutexLock lock(&first_mu);
+    if (first_error.empty()) first_error = st.ToString();
+  };
   for (int t = 0; t < 4; ++t) {
     threads.emplace_back([&, t] {
       // Opposite orders of the same two environments, and a session per thread.
@@ -424,15 +433,16 @@ TEST(ActingSessionsTest, OverlappingConcurrentCallsNeitherDeadlockNorRace) {
         ActInput in = EnvInput(ids, {0, 0}, obs);
         in.mode = ExecutionMode::kCentralized;
         in.epsilon = 0.5;
-        if (!sessions.Act(*policy, in).ok()) ++failures;
-        if (!sessions.Act(*policy, SessionInput(absl::StrCat("s", t), obs, i == 0)).ok()) {
-          ++failures;
+        if (auto r = sessions.Act(*policy, in); !r.ok()) fail(r.status());
+        if (auto r = sessions.Act(*policy, SessionInput(absl::StrCat("s", t), obs, i == 0));
+            !r.ok()) {
+          fail(r.status());
         }
       }
     });
   }
   for (std::thread& t : threads) t.join();
-  EXPECT_EQ(failures.load(), 0);
+  EXPECT_EQ(failures.load(), 0) << first_error;
   EXPECT_EQ(sessions.size(), 2 + 4);
 }
 
