@@ -74,6 +74,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import campaign_slurm  # noqa: E402  (bench/campaign_slurm.py, beside this file)
+from server_harness import fnv1a64, read_tensor_archive  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 DEFAULT_DATA_ROOT = os.path.join(os.path.expanduser("~"), ".cache", "cadp-campaigns")
@@ -268,13 +269,6 @@ def build(campaign, log):
 # --- finishing a run -------------------------------------------------------------------------
 
 
-def fnv1a64(data):
-    h = 0xcbf29ce484222325
-    for b in data:
-        h = ((h ^ b) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
-    return h
-
-
 def strip_replay(path):
     """Rewrites a checkpoint (core/nn/serialize.h's TensorArchive) without its replay buffer:
     the replay.* entries go, replay.included becomes 0, the checksum is recomputed. The weights,
@@ -282,22 +276,8 @@ def strip_replay(path):
     exported. Returns the bytes saved."""
     with open(path, "rb") as f:
         data = f.read()
-    if data[:8] != b"CADPTNSR":
-        raise ValueError("%s is not a tensor archive" % path)
-    pos = 8
-    version, count = struct.unpack_from("<IQ", data, pos)
-    pos += 12
-    entries = []
-    for _ in range(count):
-        (name_len,) = struct.unpack_from("<I", data, pos)
-        name = data[pos + 4:pos + 4 + name_len].decode()
-        p = pos + 4 + name_len
-        dtype, rank = struct.unpack_from("<BI", data, p)
-        p += 5 + 8 * rank
-        (nbytes,) = struct.unpack_from("<Q", data, p)
-        p += 8 + nbytes
-        entries.append((name, data[pos:p]))
-        pos = p
+    entries = read_tensor_archive(data, verify=False)  # ValueError: not a (whole) archive
+    (version,) = struct.unpack_from("<I", data, 8)
     kept = []
     for name, raw in entries:
         if name == "replay.included":

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from conftest import BIN_DIR, ROOT, wait_until
+from server_harness import read_tensor_archive
 
 CAMPAIGN = os.path.join(ROOT, "bench", "campaign.py")
 MANIFEST = os.path.join(ROOT, "bench", "campaigns", "3m_kill_resume.json")
@@ -53,22 +54,9 @@ def assert_same_run(a_dir, b_dir, rid):
 
 
 def archive_entries(path):
-    """{name: raw data bytes} of a TensorArchive (core/nn/serialize.h)."""
+    """{name: raw entry bytes} of a TensorArchive (core/nn/serialize.h), its checksum verified."""
     with open(path, "rb") as f:
-        data = f.read()
-    assert data[:8] == b"CADPTNSR"
-    _, count = struct.unpack_from("<IQ", data, 8)
-    pos, out = 20, {}
-    for _ in range(count):
-        (n,) = struct.unpack_from("<I", data, pos)
-        name = data[pos + 4:pos + 4 + n].decode()
-        pos += 4 + n
-        _, rank = struct.unpack_from("<BI", data, pos)
-        pos += 5 + 8 * rank
-        (nbytes,) = struct.unpack_from("<Q", data, pos)
-        out[name] = data[pos + 8:pos + 8 + nbytes]
-        pos += 8 + nbytes
-    return out
+        return dict(read_tensor_archive(f.read()))
 
 
 def run_states(data_root):
@@ -154,7 +142,7 @@ def test_a_campaign_killed_mid_way_resumes_bit_exactly(tmp_path):
         ckpt_dir = cut / NAME / "runs" / rid / "checkpoints"
         for name in os.listdir(ckpt_dir):
             entries = archive_entries(ckpt_dir / name)
-            assert struct.unpack("<q", entries["replay.included"])[0] == 0
+            assert struct.unpack("<q", entries["replay.included"][-8:])[0] == 0
             assert not [n for n in entries if n.startswith("replay.") and n != "replay.included"]
             assert len(entries) > 20  # the parameters, optimizer state and counters
     assert compared > 500

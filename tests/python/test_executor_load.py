@@ -8,7 +8,6 @@ plus a fixed allowance for everything else (gRPC's own threads, main, the signal
 Before the executor each such call ran on a thread of its own (std::thread(...).detach()): the
 same burst against that server (CADP_BIN_DIR=<old build>/bin) peaked at 207 to 267 threads in five
 runs and answered every call OK (no RESOURCE_EXHAUSTED), so this test fails there."""
-import os
 import threading
 import time
 
@@ -16,27 +15,16 @@ import grpc
 
 from cadp_client import Client
 from cadp_client import _proto as pb
+from server_harness import OTHER_THREADS, thread_count
 
 RPC_THREADS, RPC_QUEUE = 2, 4
 BURST = 256
-# Threads of the server besides the executor's workers, measured on this 2-core machine: 11 at
-# start (main, the signal watcher, and gRPC 1.51's default-executor, resolver-executor, 2
-# event_engine, 2 nexting_thread, grpc_global_timer, timer_manager, and grpcpp_sync_server for the
-# health service), 11-12 idle after the first calls, and at most 13 during the burst. gRPC sizes some of those pools by core count
-# (nexting threads cores / 2, its executor up to 2 x cores), so a bigger machine gets 3 more per
-# core; on this one the bound is 2 + 16 = 18 threads, where one thread per call peaked at 207-267.
-OTHER_THREADS = 16 + 3 * max(0, (os.cpu_count() or 2) - 2)
+# Threads of the server besides the executor's workers: server_harness.OTHER_THREADS (main, the
+# signal watcher and gRPC's own; 16 on this 2-core machine, 3 more per core beyond), where one
+# thread per call peaked at 207-267.
 # Episodes per call: with a fresh (untrained) agent on combat/3m each Evaluate takes 25-90 ms here.
 EPISODES = 200
 DEADLINE_S = 60.0
-
-
-def thread_count(pid):
-    with open("/proc/%d/status" % pid) as f:
-        for line in f:
-            if line.startswith("Threads:"):
-                return int(line.split()[1])
-    raise AssertionError("no Threads: line for pid %d" % pid)
 
 
 class ThreadSampler:
