@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "core/util/parallel.h"
 
 namespace cadp {
 
@@ -31,6 +32,7 @@ absl::Status Executor::Submit(Task task) {
 }
 
 void Executor::Work() {
+  SetCurrentThreadName("cadp-rpc");
   for (;;) {
     Task task;
     {

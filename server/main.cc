@@ -112,6 +112,7 @@ int main(int argc, char** argv) {
   std::fflush(stdout);
 
   std::thread watcher([&] {
+    cadp::SetCurrentThreadName("cadp-signals");
     int signal_number = 0;
     sigwait(&signals, &signal_number);
     CADP_LOG(INFO) << "received signal " << signal_number << "; shutting down";

@@ -9,6 +9,7 @@
 #include "absl/strings/strip.h"
 #include "core/envs/registry.h"
 #include "core/runtime/presets.h"
+#include "core/util/file_io.h"
 #include "core/util/logging.h"
 #include "core/util/status_macros.h"
 
@@ -101,7 +102,8 @@ absl::StatusOr<std::shared_ptr<Run>> RunManager::Create(
   }
   auto created = Run::Create(id, config, (fs::path(data_dir_) / "runs" / id).string(),
                              preset.empty() ? "qmix_cadp" : preset, max_run_memory_bytes_);
-  if (absl::IsResourceExhausted(created.status())) {
+  // Run::Create's own RESOURCE_EXHAUSTED is the memory estimate; a full disk says so itself.
+  if (absl::IsResourceExhausted(created.status()) && !IsStorageError(created.status())) {
     return absl::ResourceExhaustedError(
         absl::StrCat(created.status().message(), " (the server's --max_run_memory_mb)"));
   }

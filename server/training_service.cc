@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "core/runtime/presets.h"
+#include "core/util/parallel.h"
 #include "core/util/status_macros.h"
 #include "google/protobuf/util/json_util.h"
 #include "protos/tensor_codec.h"
@@ -89,6 +90,9 @@ void EventToProto(const std::string& run_id, const RunEvent& e, v1::RunEvent* ou
   }
 }
 
+// Events a WatchRun stream copies out of the run's log at a time.
+constexpr size_t kEventsPerSlice = 64;
+
 // Streams a run's events from a thread of its own (reactions stay fast; one write in flight).
 class WatchReactor : public grpc::ServerWriteReactor<v1::RunEvent> {
  public:
@@ -117,11 +121,15 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::RunEvent> {
  private:
   // Returns when the run has finished and every event was written, or the client went away.
   void Loop() {
+    SetCurrentThreadName("cadp-watch");
     const std::string run_id = run_->status().run_id;
     grpc::Status end = grpc::Status(grpc::StatusCode::CANCELLED, "watch cancelled");
     while (!Cancelled()) {
       bool finished = false;
-      std::vector<RunEvent> events = run_->Events(next_, absl::Milliseconds(250), &finished);
+      // In slices: a stream replaying a long history from the start holds one slice at a time
+      // (a whole copy per stream grew the server's memory with the run's age times the streams).
+      std::vector<RunEvent> events =
+          run_->Events(next_, absl::Milliseconds(250), &finished, kEventsPerSlice);
       for (const RunEvent& e : events) {
         if (Cancelled()) break;
         message_.Clear();
@@ -330,13 +338,9 @@ grpc::ServerUnaryReactor* TrainingServiceImpl::GetMetrics(grpc::CallbackServerCo
   return Handle(ctx, draining_, [&]() -> absl::Status {
     ASSIGN_OR_RETURN(auto run, runs_->Get(request->run_id()));
     if (request->limit() < 0) return absl::InvalidArgumentError("limit must not be negative");
-    std::vector<Json> records = run->Metrics(request->since_t_env());
-    size_t first = 0;
-    if (request->limit() > 0 && records.size() > static_cast<size_t>(request->limit())) {
-      first = records.size() - request->limit();
+    for (const Json& record : run->Metrics(request->since_t_env(), request->limit())) {
+      MetricsToProto(record, response->add_points());
     }
-    for (size_t i = first; i < records.size(); ++i)
-      MetricsToProto(records[i], response->add_points());
     return absl::OkStatus();
   });
 }

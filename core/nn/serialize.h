@@ -74,7 +74,8 @@ class TensorArchive {
   static absl::StatusOr<TensorArchive> Parse(absl::string_view bytes);
 
   // Writes to `path` through a temporary file in the same directory, fsynced and renamed, so a
-  // crash leaves either the old file or the new one.
+  // crash leaves either the old file or the new one (core/util/file_io.h: a full disk is
+  // RESOURCE_EXHAUSTED, leaves no temporary file, and IsStorageError says it was the disk).
   absl::Status WriteFile(const std::string& path) const;
   static absl::StatusOr<TensorArchive> ReadFile(const std::string& path);
 

@@ -22,6 +22,7 @@
 #include "core/mixers/registry.h"
 #include "core/nn/serialize.h"
 #include "core/rollout/episode_runner.h"
+#include "core/util/file_io.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
 #include "core/runtime/run_internal.h"
@@ -124,10 +125,15 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Create(std::string run_id, RunConfig c
     absl::MutexLock lock(&run->mu_);
     run->status_.created_at = NowRfc3339();
   }
-  RETURN_IF_ERROR(WriteText(fs::path(run->run_dir_) / "config.json",
-                            RunConfigToJson(run->config_).Dump(2) + "\n"));
-  std::ofstream(fs::path(run->run_dir_) / "metrics.jsonl", std::ios::trunc);
-  std::ofstream(fs::path(run->run_dir_) / kEventLog, std::ios::trunc);
+  const fs::path dir(run->run_dir_);
+  absl::Status written =
+      WriteText(dir / "config.json", RunConfigToJson(run->config_).Dump(2) + "\n");
+  if (written.ok()) written = WriteText(dir / "metrics.jsonl", "");
+  if (written.ok()) written = WriteText(dir / kEventLog, "");
+  if (!written.ok()) {
+    fs::remove_all(dir, ec);  // a full disk: nothing of a run that never was
+    return written;
+  }
   run->WriteStatus();
   return run;
 }
@@ -169,6 +175,14 @@ absl::Status Run::Init(int64_t max_memory_bytes) {
 }
 
 absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string run_dir) {
+  // What a kill in the middle of a write left (the server opens its runs before it serves, so
+  // nothing writes here now).
+  const int stale = RemoveStaleTemporaryFiles(run_dir) +
+                    RemoveStaleTemporaryFiles((fs::path(run_dir) / "checkpoints").string());
+  if (stale > 0) {
+    CADP_LOG(INFO) << "run " << run_id << ": removed " << stale
+                   << " temporary file(s) of writes a crash cut short";
+  }
   ASSIGN_OR_RETURN(std::string config_text, ReadText(fs::path(run_dir) / "config.json"));
   ASSIGN_OR_RETURN(Json config_json, Json::Parse(config_text));
   RunConfig config;
@@ -187,14 +201,21 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string r
     ASSIGN_OR_RETURN(state, ParseRunState(status_json["state"].string()));
   }
   const std::vector<int64_t> steps = run->CheckpointSteps();
-  if (!steps.empty()) {
+  // The newest checkpoint that loads: a damaged file (the rename makes a torn one impossible,
+  // but disks fail) costs the steps since the one before, not the run.
+  absl::Status loaded = absl::OkStatus();
+  for (auto step = steps.rbegin(); step != steps.rend(); ++step) {
     // A finished run needs no replay buffer to evaluate, act or export (RestoreRun loads one).
     const bool final_state = state == RunState::kCompleted || state == RunState::kStopped ||
                              state == RunState::kFailed;
-    RETURN_IF_ERROR(run->LoadCheckpoint(
-        (fs::path(run->run_dir_) / "checkpoints" / absl::StrCat(steps.back(), ".ckpt")).string(),
-        /*load_replay=*/!final_state));
+    const std::string path =
+        (fs::path(run->run_dir_) / "checkpoints" / absl::StrCat(*step, ".ckpt")).string();
+    loaded = run->LoadCheckpoint(path, /*load_replay=*/!final_state);
+    if (loaded.ok()) break;
+    CADP_LOG(WARNING) << "run " << run->run_id_ << ": " << path << " does not load (" << loaded
+                      << "); trying the checkpoint before it";
   }
+  RETURN_IF_ERROR(loaded);
   // A run that was running when the server went away continues from its latest checkpoint.
   if (state == RunState::kRunning) state = steps.empty() ? RunState::kCreated : RunState::kPaused;
   int64_t t_env = 0;
@@ -205,7 +226,7 @@ absl::StatusOr<std::unique_ptr<Run>> Run::Open(std::string run_id, std::string r
     run->status_.error = status_json["error"].string();
     t_env = run->status_.t_env;
   }
-  RETURN_IF_ERROR(run->TruncateMetrics(t_env));
+  run->TruncateMetrics(t_env);
   run->LoadEvents();
   run->WriteStatus();
   return run;
@@ -245,6 +266,7 @@ absl::Status Run::Resume() {
       return absl::FailedPreconditionError("the run changed state meanwhile");
     }
     status_.state = RunState::kRunning;
+    status_.error.clear();  // why it paused, if it paused by itself
     worker_active_ = true;
     worker_ = std::thread([this] { Work(); });
   }
@@ -312,6 +334,7 @@ bool Run::Wait(absl::Duration timeout) {
 }
 
 void Run::Work() {
+  SetCurrentThreadName("cadp-run");
   absl::MutexLock exclusive(&exclusive_);
   RunState final_state = RunState::kRunning;
   std::string error;
@@ -341,6 +364,7 @@ void Run::Work() {
       }
       if (auto written = WriteCheckpoint(); !written.ok()) {
         CADP_LOG(ERROR) << "run " << run_id_ << ": checkpoint failed: " << written.status();
+        error = absl::StrCat("the last checkpoint failed: ", written.status().message());
       }
       final_state = stop ? RunState::kStopped : (pause ? RunState::kPaused : RunState::kCompleted);
       break;
@@ -354,6 +378,18 @@ void Run::Work() {
       st = absl::ResourceExhaustedError("out of memory during training");
     }
     if (absl::IsCancelled(st)) continue;  // a stop cut the iteration short: stop at the top
+    if (IsStorageError(st)) {
+      // The disk refused a checkpoint or a record (full, most likely): the run's state is whole
+      // in memory, so it pauses rather than fails, and ResumeRun continues once there is room.
+      // No pause checkpoint: it would meet the same disk.
+      final_state = RunState::kPaused;
+      error = absl::StrFormat(
+          "paused by a failed write at t_env %d: %s; make room, then ResumeRun (the newest "
+          "checkpoint on disk is t_env %d)",
+          status().t_env, st.message(), last_checkpoint_t_);
+      CADP_LOG(ERROR) << "run " << run_id_ << ": " << error;
+      break;
+    }
     if (!st.ok()) {
       final_state = RunState::kFailed;
       error = std::string(st.message());
@@ -369,6 +405,7 @@ void Run::Work() {
     {
       absl::MutexLock lock(&mu_);
       status_.state = RunState::kPaused;
+      status_.error = error;
       worker_active_ = false;
     }
     WriteStatus();

@@ -20,6 +20,13 @@
 // optimizer, target networks, its RNG streams, and with checkpoint.include_replay its collected
 // data; written to a temporary file, fsynced, renamed).
 //
+// Crashes and full disks (core/util/file_io.h): every file is replaced whole through a rename or
+// appended whole, so a kill at any moment leaves each one old or new (at most a torn last line of
+// a .jsonl log, which Open drops); Open removes the temporary files a kill left and resumes from
+// the newest checkpoint that loads. A write the disk refuses while training (a checkpoint, a
+// metrics record) pauses the run, with status().error saying what failed; nothing in memory is
+// lost, the checkpoints on disk stay as they were, and Resume continues once there is room.
+//
 // Thread-safety: all public methods are safe for concurrent use. The algorithm is touched only by
 // the worker thread, or by the caller while no worker runs. Acting reads the
 // immutable snapshot policy(), replaced after every learner step.
@@ -65,7 +72,7 @@ struct RunStatus {
   int64_t t_env = 0;
   int64_t episode = 0;
   std::string created_at;  // RFC 3339
-  std::string error;       // why it FAILED
+  std::string error;       // why it FAILED, or why it PAUSED by itself (a write the disk refused)
   int64_t latest_checkpoint_t_env = 0;
   int64_t train_steps = 0;  // learner steps behind the current weights
   Json latest_metrics;      // the newest metrics record (null before the first)
@@ -154,13 +161,16 @@ class Run {
   const std::string& run_dir() const { return run_dir_; }
   // The latest immutable acting snapshot (never null after Create).
   std::shared_ptr<const Policy> policy() const;
-  // Metrics records with t_env >= since (all kept in memory and in metrics.jsonl).
-  std::vector<Json> Metrics(int64_t since_t_env = 0) const;
-  // Events with sequence >= from; waits up to `timeout` for one if none yet. The log is kept in
-  // events.jsonl and survives restarts (a run reopened at its checkpoint logs again from there, so
-  // t_env can step back). `finished` is set when the run has reached a final state and no later
-  // events will come.
-  std::vector<RunEvent> Events(int64_t from, absl::Duration timeout, bool* finished) const;
+  // Metrics records with t_env >= since (all kept in memory and in metrics.jsonl); with `limit`
+  // > 0 only the newest `limit` of them (copied alone, however long the log).
+  std::vector<Json> Metrics(int64_t since_t_env = 0, size_t limit = 0) const;
+  // Events with sequence >= from, at most `limit` of them (the oldest); waits up to `timeout` for
+  // one if none yet. The log is kept in events.jsonl and survives restarts (a run reopened at its
+  // checkpoint logs again from there, so t_env can step back). `finished` is set when the run has
+  // reached a final state and no later events will come. A bounded `limit` keeps a reader that
+  // replays a long history (WatchRun from the start) from copying all of it at once.
+  std::vector<RunEvent> Events(int64_t from, absl::Duration timeout, bool* finished,
+                               size_t limit = SIZE_MAX) const;
   // The sequence number the next event will get (WatchRun "from now").
   int64_t NextEventSequence() const;
 
@@ -179,12 +189,20 @@ class Run {
   void PublishSnapshot();
   // Appends to the event log, in memory and in events.jsonl.
   void AddEvent(RunEvent::Kind kind, Json data);
+  // Appends the newest event to events.jsonl, or rewrites the file from events_ when an earlier
+  // write failed.
+  absl::Status WriteEventLog() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Appends `record` to metrics.jsonl (nullptr: none), or rewrites the file from metrics_ (which
+  // holds `record` already) when an earlier write failed. A storage error (core/util/file_io.h)
+  // leaves the file to be rewritten by the next call.
+  absl::Status WriteMetricsRecord(const Json* record);
   // Reads events.jsonl back (Open).
   void LoadEvents();
   void WriteStatus();
   void Finish(RunState state, const std::string& error);
-  // Drops metrics records after t_env, in memory and in metrics.jsonl.
-  absl::Status TruncateMetrics(int64_t t_env);
+  // Drops metrics records after t_env, in memory and in metrics.jsonl (rewritten only when it
+  // holds more or a torn line; if the disk refuses, before the next record).
+  void TruncateMetrics(int64_t t_env);
   std::vector<int64_t> CheckpointSteps() const;
 
   const std::string run_id_;
@@ -202,6 +220,7 @@ class Run {
   int64_t last_log_t_ = 0;
   int64_t last_checkpoint_t_ = 0;
   bool tested_once_ = false;
+  bool metrics_file_stale_ = false;  // metrics.jsonl lags metrics_ (a write failed)
   // Since the last log point.
   struct Window {
     int episodes = 0, wins = 0, learner_steps = 0;
@@ -219,6 +238,7 @@ class Run {
   std::shared_ptr<const Policy> snapshot_ ABSL_GUARDED_BY(mu_);
   std::vector<Json> metrics_ ABSL_GUARDED_BY(mu_);
   std::vector<RunEvent> events_ ABSL_GUARDED_BY(mu_);
+  bool events_file_stale_ ABSL_GUARDED_BY(mu_) = false;  // events.jsonl lags events_
   bool pause_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool stop_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool checkpoint_requested_ ABSL_GUARDED_BY(mu_) = false;

@@ -217,7 +217,7 @@ absl::Status Run::Restore(int64_t t_env) {
   }
   RETURN_IF_ERROR(
       LoadCheckpoint((fs::path(run_dir_) / "checkpoints" / absl::StrCat(t_env, ".ckpt")).string()));
-  RETURN_IF_ERROR(TruncateMetrics(t_env));
+  TruncateMetrics(t_env);
   {
     absl::MutexLock lock(&mu_);
     status_.state = RunState::kPaused;

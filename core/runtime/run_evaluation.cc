@@ -3,8 +3,6 @@
 #include "core/runtime/run.h"
 
 #include <algorithm>
-#include <filesystem>
-#include <fstream>
 #include <new>
 #include <optional>
 #include <sstream>
@@ -27,7 +25,6 @@
 #include "core/util/status_macros.h"
 
 namespace cadp {
-namespace fs = std::filesystem;
 using run_internal::kEvaluateSeedOffset;
 using run_internal::MakeEnvs;
 using run_internal::ModeName;
@@ -114,17 +111,16 @@ absl::Status Run::EvaluateAndLog(bool evaluate, bool force_log) {
   window_.t_env_start = t_env;
   window_.start = absl::Now();
   {
-    std::ofstream out(fs::path(run_dir_) / "metrics.jsonl", std::ios::app);
-    out << record.Dump() << "\n";
-  }
-  {
     absl::MutexLock lock(&mu_);
     metrics_.push_back(record);
     status_.latest_metrics = record;
   }
+  // A record the disk refused stays in memory (GetMetrics has it) and reaches the file with the
+  // next write that succeeds; the error pauses the run (Work).
+  const absl::Status written = WriteMetricsRecord(&record);
   AddEvent(RunEvent::Kind::kProgress, record);
   WriteStatus();
-  return absl::OkStatus();
+  return written;
 }
 
 absl::StatusOr<std::vector<EvaluationResult>> Run::Evaluate(std::vector<ExecutionMode> modes,

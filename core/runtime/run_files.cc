@@ -24,6 +24,7 @@
 #include "core/rollout/episode_runner.h"
 #include "core/rollout/exploration.h"
 #include "core/rollout/replay_buffer.h"
+#include "core/util/file_io.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
 #include "core/runtime/run_internal.h"
@@ -65,18 +66,9 @@ std::optional<RunEvent::Kind> ParseEventKind(const std::string& name) {
 
 absl::Status WriteText(const fs::path& path, const std::string& text) {
   // One writer per file at a time (WriteStatus serializes status.json's; the others are written
-  // by whoever holds the run exclusively), so one temporary name per file suffices.
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << text;
-    if (!out) return absl::InternalError(absl::StrCat("cannot write ", tmp.string()));
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec)
-    return absl::InternalError(absl::StrCat("cannot rename ", tmp.string(), ": ", ec.message()));
-  return absl::OkStatus();
+  // by whoever holds the run exclusively), so one temporary name per file suffices. Not fsynced:
+  // what these files must survive is the process ending, which the rename covers.
+  return WriteFileAtomically(path.string(), text, /*sync=*/false);
 }
 
 absl::StatusOr<std::string> ReadText(const fs::path& path) {
@@ -124,23 +116,54 @@ using run_internal::ParseEventKind;
 using run_internal::ReadText;
 using run_internal::WriteText;
 
-absl::Status Run::TruncateMetrics(int64_t t_env) {
-  // Records logged after the checkpoint are logged again when the run continues.
+void Run::TruncateMetrics(int64_t t_env) {
+  // Records logged after the checkpoint are logged again when the run continues. The file is
+  // rewritten only when it holds such records or a line torn by a crash, so that opening a run on
+  // a full disk writes nothing; a rewrite that fails is retried before the next record.
   std::vector<Json> kept;
+  bool rewrite = false;
   if (auto text = ReadText(fs::path(run_dir_) / "metrics.jsonl"); text.ok()) {
     std::istringstream lines(*text);
     std::string line;
     while (std::getline(lines, line)) {
       auto record = Json::Parse(line);
-      if (record.ok() && (*record)["t_env"].number() <= t_env) kept.push_back(*std::move(record));
+      if (record.ok() && (*record)["t_env"].number() <= t_env) {
+        kept.push_back(*std::move(record));
+      } else {
+        rewrite = true;
+      }
+    }
+    rewrite = rewrite || (!text->empty() && text->back() != '\n');
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    metrics_ = kept;
+    status_.latest_metrics = kept.empty() ? Json() : kept.back();
+  }
+  metrics_file_stale_ = rewrite;
+  if (rewrite) {
+    if (absl::Status st = WriteMetricsRecord(nullptr); !st.ok()) {
+      CADP_LOG(WARNING) << "run " << run_id_ << ": " << st << " (retried before the next record)";
     }
   }
-  std::string rewritten;
-  for (const Json& r : kept) rewritten += r.Dump() + "\n";
-  RETURN_IF_ERROR(WriteText(fs::path(run_dir_) / "metrics.jsonl", rewritten));
-  absl::MutexLock lock(&mu_);
-  metrics_ = kept;
-  status_.latest_metrics = kept.empty() ? Json() : kept.back();
+}
+
+absl::Status Run::WriteMetricsRecord(const Json* record) {
+  const std::string path = (fs::path(run_dir_) / "metrics.jsonl").string();
+  if (!metrics_file_stale_) {
+    if (record == nullptr) return absl::OkStatus();
+    absl::Status st = AppendToFile(path, record->Dump() + "\n");
+    if (!st.ok()) metrics_file_stale_ = true;  // the record stays in memory; the file catches up
+    return st;
+  }
+  // The records in memory (the record included) are the log; the file is rewritten from them.
+  std::string text;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const Json& r : metrics_) text += r.Dump() + "\n";
+  }
+  RETURN_IF_ERROR(WriteFileAtomically(path, text, /*sync=*/false));
+  metrics_file_stale_ = false;
   return absl::OkStatus();
 }
 
@@ -149,16 +172,20 @@ RunStatus Run::status() const {
   return status_;
 }
 
-std::vector<Json> Run::Metrics(int64_t since_t_env) const {
+std::vector<Json> Run::Metrics(int64_t since_t_env, size_t limit) const {
   absl::MutexLock lock(&mu_);
-  std::vector<Json> out;
-  for (const Json& r : metrics_) {
-    if (r["t_env"].number() >= since_t_env) out.push_back(r);
+  // Records are in t_env order: the first one at or after `since_t_env`, and the newest `limit`.
+  auto first = std::lower_bound(
+      metrics_.begin(), metrics_.end(), since_t_env,
+      [](const Json& r, int64_t t) { return r["t_env"].number() < static_cast<double>(t); });
+  if (limit > 0 && static_cast<size_t>(metrics_.end() - first) > limit) {
+    first = metrics_.end() - static_cast<std::ptrdiff_t>(limit);
   }
-  return out;
+  return std::vector<Json>(first, metrics_.end());
 }
 
-std::vector<RunEvent> Run::Events(int64_t from, absl::Duration timeout, bool* finished) const {
+std::vector<RunEvent> Run::Events(int64_t from, absl::Duration timeout, bool* finished,
+                                  size_t limit) const {
   absl::MutexLock lock(&mu_);
   auto ready = [&]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
     const RunState s = status_.state;
@@ -167,7 +194,8 @@ std::vector<RunEvent> Run::Events(int64_t from, absl::Duration timeout, bool* fi
   };
   mu_.AwaitWithTimeout(absl::Condition(&ready), timeout);
   std::vector<RunEvent> out;
-  for (int64_t i = std::max<int64_t>(from, 0); i < static_cast<int64_t>(events_.size()); ++i) {
+  for (size_t i = static_cast<size_t>(std::max<int64_t>(from, 0));
+       i < events_.size() && out.size() < limit; ++i) {
     out.push_back(events_[i]);
   }
   const RunState s = status_.state;
@@ -189,17 +217,33 @@ void Run::AddEvent(RunEvent::Kind kind, Json data) {
   e.t_env = status_.t_env;
   e.kind = kind;
   e.data = std::move(data);
-  // The log is history and outlives the process (WatchRun from the start after a restart); a
-  // failed write costs only that durability.
-  std::ofstream out(fs::path(run_dir_) / kEventLog, std::ios::app);
-  out << EventLine(e);
-  if (!out) CADP_LOG(WARNING) << "run " << run_id_ << ": cannot append to " << kEventLog;
   events_.push_back(std::move(e));
+  // The log is history and outlives the process (WatchRun from the start after a restart); a
+  // failed write costs only that durability until the next event rewrites the file.
+  if (absl::Status st = WriteEventLog(); !st.ok()) {
+    CADP_LOG(WARNING) << "run " << run_id_ << ": " << st;
+  }
+}
+
+absl::Status Run::WriteEventLog() {
+  const std::string path = (fs::path(run_dir_) / kEventLog).string();
+  if (!events_file_stale_) {
+    if (events_.empty()) return absl::OkStatus();
+    absl::Status st = AppendToFile(path, EventLine(events_.back()));
+    if (!st.ok()) events_file_stale_ = true;
+    return st;
+  }
+  std::string text;
+  for (const RunEvent& e : events_) text += EventLine(e);
+  RETURN_IF_ERROR(WriteFileAtomically(path, text, /*sync=*/false));
+  events_file_stale_ = false;
+  return absl::OkStatus();
 }
 
 void Run::LoadEvents() {
   // Lines in sequence order; a line torn by a crash (the last one) ends the log.
   std::vector<RunEvent> events;
+  bool torn = false;
   if (auto text = ReadText(fs::path(run_dir_) / kEventLog); text.ok()) {
     std::istringstream lines(*text);
     std::string line;
@@ -219,15 +263,20 @@ void Run::LoadEvents() {
       e.data = (*record)["data"];
       events.push_back(std::move(e));
     }
-  }
-  // Rewrite what was read so that a torn tail does not precede the events appended from now on.
-  std::string rewritten;
-  for (const RunEvent& e : events) rewritten += EventLine(e);
-  if (absl::Status st = WriteText(fs::path(run_dir_) / kEventLog, rewritten); !st.ok()) {
-    CADP_LOG(WARNING) << "run " << run_id_ << ": " << st;
+    size_t whole = 0;
+    for (const RunEvent& e : events) whole += EventLine(e).size();
+    torn = whole != text->size();
   }
   absl::MutexLock lock(&mu_);
   events_ = std::move(events);
+  // Rewrite what was read so that a torn tail does not precede the events appended from now on
+  // (on a full disk: before the next event).
+  events_file_stale_ = torn;
+  if (torn) {
+    if (absl::Status st = WriteEventLog(); !st.ok()) {
+      CADP_LOG(WARNING) << "run " << run_id_ << ": " << st << " (retried with the next event)";
+    }
+  }
 }
 
 void Run::WriteStatus() {

@@ -1,15 +1,20 @@
 #include "core/runtime/run.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <memory>
+#include <sstream>
 #include <thread>
 
 #include "absl/synchronization/notification.h"
 #include "core/envs/registry.h"
+#include "core/nn/serialize.h"
 #include "core/runtime/presets.h"
+#include "core/util/file_size_limit.h"
 #include "core/util/parallel.h"
 #include "gtest/gtest.h"
 
@@ -305,6 +310,125 @@ TEST(RunTest, EventLogSurvivesReopening) {
   }
   EXPECT_EQ(after.back().kind, RunEvent::Kind::kFinished);
   EXPECT_EQ((*reopened)->NextEventSequence(), static_cast<int64_t>(before.size()));
+}
+
+// The run's files as a reader after a crash finds them: every line of the logs parses, and
+// status.json does.
+void ExpectWholeFiles(const std::string& dir) {
+  for (const char* log : {"metrics.jsonl", "events.jsonl"}) {
+    std::ifstream in(fs::path(dir) / log);
+    std::string line;
+    int n = 0;
+    while (std::getline(in, line)) {
+      ++n;
+      EXPECT_TRUE(Json::Parse(line).ok()) << log << " line " << n << ": " << line;
+    }
+  }
+  std::ifstream status(fs::path(dir) / "status.json");
+  std::stringstream text;
+  text << status.rdbuf();
+  EXPECT_TRUE(Json::Parse(text.str()).ok()) << "status.json: " << text.str();
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    EXPECT_NE(entry.path().extension(), ".tmp") << entry.path();
+  }
+}
+
+// A full disk in the middle of training (found by bench/crash_trials.py's disk trials, where the
+// run FAILED, a partial checkpoint.tmp held the space, and status.json was renamed over by an
+// empty file): the run pauses with an error naming the write, its files stay whole, and once
+// there is room again it resumes to its end with every metrics record on disk.
+TEST(RunTest, AWriteTheDiskRefusesPausesTheRunAndNothingIsLost) {
+  RunConfig c = SmallConfig(1600);
+  const std::string dir = TempDir("full_disk");
+  auto run = Run::Create("f", c, dir, "qmix_cadp");
+  ASSERT_TRUE(run.ok()) << run.status();
+  ASSERT_TRUE((*run)->Start().ok());
+  ASSERT_TRUE(
+      WaitUntil(absl::Minutes(2), [&] { return (*run)->status().latest_checkpoint_t_env > 0; }));
+  const int64_t first = (*run)->status().latest_checkpoint_t_env;
+  const std::string first_path =
+      (fs::path(dir) / "checkpoints" / (std::to_string(first) + ".ckpt")).string();
+  // Room for the small files, not for the next checkpoint.
+  auto limit = std::make_unique<ScopedFileSizeLimit>(fs::file_size(first_path) / 2);
+  ASSERT_TRUE((*run)->Wait(absl::Minutes(2))) << "the run did not stop on the full disk";
+  RunStatus s = (*run)->status();
+  EXPECT_EQ(s.state, RunState::kPaused) << s.error;
+  EXPECT_NE(s.error.find("paused by a failed write"), std::string::npos) << s.error;
+  EXPECT_NE(s.error.find("File too large"), std::string::npos) << s.error;
+  EXPECT_EQ((*run)->SaveCheckpoint().status().code(), absl::StatusCode::kOutOfRange);  // EFBIG
+  ExpectWholeFiles(dir);
+  EXPECT_TRUE(nn::TensorArchive::ReadFile(first_path).ok());
+  limit.reset();
+  ASSERT_TRUE((*run)->Resume().ok());
+  EXPECT_TRUE((*run)->status().error.empty());
+  ASSERT_TRUE((*run)->Wait(absl::Minutes(5)));
+  s = (*run)->status();
+  EXPECT_EQ(s.state, RunState::kCompleted) << s.error;
+  ExpectWholeFiles(dir);
+  // The file holds every record the run logged, the one the disk refused included.
+  std::ifstream in(fs::path(dir) / "metrics.jsonl");
+  std::vector<double> on_disk, in_memory;
+  for (std::string line; std::getline(in, line);) {
+    on_disk.push_back((*Json::Parse(line))["t_env"].number());
+  }
+  for (const Json& r : (*run)->Metrics()) in_memory.push_back(r["t_env"].number());
+  EXPECT_EQ(on_disk, in_memory);
+}
+
+// What a kill -9 can leave (bench/crash_trials.py): temporary files of writes cut short, which
+// Open removes; and a damaged newest checkpoint, past which Open falls back to the one before.
+TEST(RunTest, OpenRemovesTemporaryFilesAndFallsBackToAnIntactCheckpoint) {
+  RunConfig c = SmallConfig(1000000);
+  const std::string dir = TempDir("crashed");
+  {
+    auto run = Run::Create("k", c, dir, "qmix_cadp");
+    ASSERT_TRUE(run.ok()) << run.status();
+    ASSERT_TRUE((*run)->Start().ok());
+    ASSERT_TRUE(WaitUntil(absl::Minutes(2), [&] { return (*run)->status().t_env > 900; }));
+    ASSERT_TRUE((*run)->Pause().ok());  // checkpoints at 400+, 800+ and the pause
+  }
+  std::vector<int64_t> steps;
+  for (const auto& e : fs::directory_iterator(fs::path(dir) / "checkpoints")) {
+    steps.push_back(std::stoll(e.path().stem().string()));
+  }
+  std::sort(steps.begin(), steps.end());
+  ASSERT_GE(steps.size(), 3u);
+  const fs::path newest = fs::path(dir) / "checkpoints" / (std::to_string(steps.back()) + ".ckpt");
+  {
+    std::fstream f(newest, std::ios::in | std::ios::out | std::ios::binary);
+    const auto middle = static_cast<std::streamoff>(fs::file_size(newest) / 2);
+    f.seekg(middle);
+    const char byte = static_cast<char>(f.get());
+    f.seekp(middle);
+    f.put(static_cast<char>(~byte));  // the checksum no longer matches
+  }
+  std::ofstream(fs::path(dir) / "checkpoints" / "999999.ckpt.tmp") << "CADPTNSR";
+  std::ofstream(fs::path(dir) / "status.json.tmp") << "{\"run_id\"";
+  auto reopened = Run::Open("k", dir);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  const RunStatus s = (*reopened)->status();
+  EXPECT_EQ(s.state, RunState::kPaused);
+  EXPECT_EQ(s.t_env, steps[steps.size() - 2]);
+  for (const Json& r : (*reopened)->Metrics()) EXPECT_LE(r["t_env"].number(), s.t_env);
+  ExpectWholeFiles(dir);
+}
+
+// A reader of a long event log (WatchRun from the start) takes it in slices.
+TEST(RunTest, EventsComeInSlicesOfTheAskedSize) {
+  auto run = Run::Create("s", SmallConfig(1000), TempDir("slices"), "qmix_cadp");
+  ASSERT_TRUE(run.ok()) << run.status();
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE((*run)->SetPhase(i % 2 ? Phase::kAdvising : Phase::kPruning).ok());
+  }
+  bool finished = true;
+  std::vector<RunEvent> slice = (*run)->Events(0, absl::ZeroDuration(), &finished, 2);
+  ASSERT_EQ(slice.size(), 2u);
+  EXPECT_EQ(slice[1].sequence, 1);
+  EXPECT_FALSE(finished);
+  slice = (*run)->Events(4, absl::ZeroDuration(), &finished, 2);
+  ASSERT_EQ(slice.size(), 1u);
+  EXPECT_EQ(slice[0].sequence, 4);
+  EXPECT_EQ((*run)->Events(0, absl::ZeroDuration(), &finished).size(), 5u);
 }
 
 TEST(RunTest, EvaluateBothModesAndRejectsCentralizedForRnn) {

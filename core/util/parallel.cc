@@ -1,5 +1,7 @@
 #include "core/util/parallel.h"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
@@ -69,6 +71,7 @@ class Pool {
 
  private:
   void Loop() {
+    SetCurrentThreadName("cadp-learner");
     std::unique_lock<std::mutex> lock(mu_);
     for (;;) {
       while (tasks_.empty()) {
@@ -96,6 +99,8 @@ Pool& ThePool() {
 }
 
 }  // namespace
+
+void SetCurrentThreadName(const char* name) { pthread_setname_np(pthread_self(), name); }
 
 int HardwareThreads() { return std::max(1u, std::thread::hardware_concurrency()); }
 

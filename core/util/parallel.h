@@ -33,6 +33,11 @@ int LearnerThreadCap();
 // Runs fn(0) ... fn(n - 1), each exactly once, and returns when all have returned.
 void ParallelShards(int n, const std::function<void(int)>& fn);
 
+// Names the calling thread (at most 15 characters; /proc/<pid>/task/<tid>/comm, top -H, gdb), so
+// that a count of a process's threads by name says which part of it made them. A thread that is
+// not named carries its creator's name.
+void SetCurrentThreadName(const char* name);
+
 }  // namespace cadp
 
 #endif  // CADP_CORE_UTIL_PARALLEL_H_
