@@ -406,9 +406,10 @@ void Run::Work() {
       absl::MutexLock lock(&mu_);
       status_.state = RunState::kPaused;
       status_.error = error;
-      worker_active_ = false;
     }
-    WriteStatus();
+    WriteStatus();  // before PauseRun returns (it waits for the worker), as Finish does
+    absl::MutexLock lock(&mu_);
+    worker_active_ = false;
   } else {
     algorithm_->ReleaseTraining();  // the final checkpoint is written; acting needs the weights
     Finish(final_state, error);

@@ -206,6 +206,13 @@ TEST(RunTest, PauseResumeStopAndManualPhase) {
   RunStatus s = (*run)->status();
   EXPECT_EQ(s.state, RunState::kPaused);
   EXPECT_EQ(s.latest_checkpoint_t_env, s.t_env);  // pausing checkpoints
+  {
+    // The file says so by the time Pause returns (bench/crash_trials.py read RUNNING there).
+    std::ifstream in(fs::path((*run)->run_dir()) / "status.json");
+    std::stringstream text;
+    text << in.rdbuf();
+    EXPECT_EQ((*Json::Parse(text.str()))["state"].string(), "RUN_STATE_PAUSED") << text.str();
+  }
   const int64_t paused_at = s.t_env;
   ASSERT_TRUE((*run)->Resume().ok());
   ASSERT_TRUE((*run)->SetPhase(Phase::kAdvising).ok());
