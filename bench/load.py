@@ -72,12 +72,16 @@ SCENARIO = "combat/3m"
 ROLES = ["step", "act_env", "act_session", "watch", "step", "act_env", "act_session", "metrics"]
 # The background run: small and quick, one learner thread (no helper threads), a small replay
 # buffer that is full before the clients start (its memory does not grow during the measurement).
+# It logs every 2000 steps, a fifth of PyMARL's interval, so that the watchers get events every
+# second or so. A run keeps its whole log in memory (each record twice, in its metrics and its
+# event log), so logging faster grows the server by design: every 500 steps (12 records/s here),
+# the run alone, without a client, grew the RSS 9.5% between 30 s and 60 s; every 5000, 3.5%.
 RUN_OVERRIDES = {
     "t_max": "100000000", "agent.hidden_dim": "16", "agent.attention_embed_dim": "8",
     "agent.attention_heads": "2", "mixer.qmix.embed_dim": "8", "learner.batch_size": "8",
-    "learner.buffer_size": "32", "learner.threads": "1", "log_interval_t_env": "500",
-    "evaluation.test_interval": "5000", "evaluation.test_episodes": "2",
-    "checkpoint.interval_t_env": "5000", "checkpoint.keep": "2",
+    "learner.buffer_size": "32", "learner.threads": "1", "log_interval_t_env": "2000",
+    "evaluation.test_interval": "10000", "evaluation.test_episodes": "2",
+    "checkpoint.interval_t_env": "10000", "checkpoint.keep": "2",
 }
 MAX_ENVIRONMENTS = 1024
 RPC_THREADS, RPC_QUEUE = 8, 64
