@@ -103,3 +103,11 @@ endif()
 if(CADP_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
+
+# The libraries as imported targets of the same names for fuzz/, a CMake project of its own that
+# clang builds against this build's libraries (scripts/fuzz; docs/testing.md, "Fuzzing"). No
+# namespace: CMake 3.25 does not rename targets inside $<LINK_LIBRARY:WHOLE_ARCHIVE,...>.
+export(TARGETS cadp_util cadp_nn cadp_envs cadp_agents cadp_mixers_objects cadp_mixers
+       cadp_learners cadp_rollout cadp_algorithms_objects cadp_algorithms cadp_runtime cadp_proto
+       cadp_api cadp_server_lib cadp_client cadp_decentralized_policy
+       FILE ${CMAKE_BINARY_DIR}/cadp-targets.cmake)

@@ -124,13 +124,16 @@ absl::StatusOr<std::vector<uint8_t>> DecodeMaskTensor(const v1::Tensor& tensor,
   absl::StatusOr<int64_t> counted = CheckShape(tensor, expected_shape, name);
   if (!counted.ok()) return counted.status();
   const int64_t count = *counted;
-  std::vector<uint8_t> out(count);
+  // The payload's size is checked before anything is allocated: a shape may claim 2^31
+  // elements that the message does not hold.
+  std::vector<uint8_t> out;
   if (tensor.has_int32_values()) {
     if (tensor.int32_values().values_size() != count) {
       return absl::InvalidArgumentError(absl::StrCat(name, ": shape ", ShapeText(tensor.shape()),
                                                      " needs ", count, " values, got ",
                                                      tensor.int32_values().values_size()));
     }
+    out.resize(count);
     for (int64_t i = 0; i < count; ++i) {
       const int32_t v = tensor.int32_values().values(i);
       if (v != 0 && v != 1) {
@@ -147,6 +150,7 @@ absl::StatusOr<std::vector<uint8_t>> DecodeMaskTensor(const v1::Tensor& tensor,
                                                    " needs ", count * width, " bytes, got ",
                                                    tensor.data().size()));
   }
+  out.resize(count);
   for (int64_t i = 0; i < count; ++i) {
     int32_t v = 0;
     std::memcpy(&v, tensor.data().data() + i * width, width);

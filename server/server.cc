@@ -143,4 +143,11 @@ void CadpServer::Shutdown() {
 
 void CadpServer::Wait() { server_->Wait(); }
 
+std::shared_ptr<grpc::Channel> CadpServer::InProcessChannel() {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(options_.max_message_bytes);
+  args.SetMaxSendMessageSize(options_.max_message_bytes);
+  return server_->InProcessChannel(args);
+}
+
 }  // namespace cadp

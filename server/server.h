@@ -22,6 +22,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "grpcpp/channel.h"
 #include "grpcpp/server.h"
 #include "server/environment_pool.h"
 #include "server/executor.h"
@@ -79,6 +80,9 @@ class CadpServer {
   void Shutdown();
   // Blocks until the server has shut down.
   void Wait();
+  // A channel to this server inside the process, with no network and no credentials in between
+  // (the in-process way in of fuzz/fuzz_services.cc). Valid until Shutdown().
+  std::shared_ptr<grpc::Channel> InProcessChannel();
 
  private:
   CadpServer() = default;

@@ -252,36 +252,29 @@ absl::Status WriteNpz(const std::string& path, const std::vector<NpyArray>& arra
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
+namespace {
+
+// Every member of an open archive; `origin` (a path, or "<bytes>") prefixes the errors.
+absl::StatusOr<std::vector<NpyArray>> ReadMembers(zip_t* zip, const std::string& origin) {
   auto bad = [&](const std::string& why) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": not an .npz archive (", why, ")"));
+    return absl::InvalidArgumentError(absl::StrCat(origin, ": not an .npz archive (", why, ")"));
   };
-  // ZIP_CHECKCONS: each local header must agree with its central directory entry, and the members
-  // must lie before the central directory.
-  int code = 0;
-  ZipArchive zip(zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &code));
-  if (!zip) {
-    if (code == ZIP_ER_NOENT || code == ZIP_ER_OPEN) {
-      return absl::NotFoundError(absl::StrCat("cannot open ", path, ": ", ZipErrorText(code)));
-    }
-    return bad(ZipErrorText(code));
-  }
   std::vector<NpyArray> out;
-  const zip_int64_t entries = zip_get_num_entries(zip.get(), 0);
+  const zip_int64_t entries = zip_get_num_entries(zip, 0);
   for (zip_int64_t i = 0; i < entries; ++i) {
     zip_stat_t st;
-    if (zip_stat_index(zip.get(), i, 0, &st) != 0) return bad(zip_strerror(zip.get()));
+    if (zip_stat_index(zip, i, 0, &st) != 0) return bad(zip_strerror(zip));
     const std::string member = st.name;
     if (st.comp_method != ZIP_CM_STORE) {
       return absl::UnimplementedError(
-          absl::StrCat(path, ": member ", member,
+          absl::StrCat(origin, ": member ", member,
                        " is compressed (np.savez_compressed); write policy files with np.savez"));
     }
     // A stored member's size is its size in the file, which ZIP_CHECKCONS bounded by the file's.
     if (st.size != st.comp_size) return bad(absl::StrCat("member ", member, " has two sizes"));
-    std::unique_ptr<zip_file_t, int (*)(zip_file_t*)> file(zip_fopen_index(zip.get(), i, 0),
+    std::unique_ptr<zip_file_t, int (*)(zip_file_t*)> file(zip_fopen_index(zip, i, 0),
                                                            zip_fclose);
-    if (!file) return bad(absl::StrCat("member ", member, ": ", zip_strerror(zip.get())));
+    if (!file) return bad(absl::StrCat("member ", member, ": ", zip_strerror(zip)));
     std::string data(st.size, '\0');
     // libzip checks the CRC when a read reaches the member's end, so one read past it.
     char past_end;
@@ -289,7 +282,8 @@ absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
         zip_fread(file.get(), &past_end, 1) != 0) {
       const zip_error_t* error = zip_file_get_error(file.get());
       if (zip_error_code_zip(error) == ZIP_ER_CRC) {
-        return absl::DataLossError(absl::StrCat(path, ": member ", member, " fails its CRC check"));
+        return absl::DataLossError(
+            absl::StrCat(origin, ": member ", member, " fails its CRC check"));
       }
       return bad(absl::StrCat("member ", member, ": ", zip_file_strerror(file.get())));
     }
@@ -299,6 +293,46 @@ absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
     out.push_back(*std::move(array));
   }
   return out;
+}
+
+}  // namespace
+
+// ZIP_CHECKCONS: each local header must agree with its central directory entry, and the members
+// must lie before the central directory.
+absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path) {
+  int code = 0;
+  ZipArchive zip(zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &code));
+  if (!zip) {
+    if (code == ZIP_ER_NOENT || code == ZIP_ER_OPEN) {
+      return absl::NotFoundError(absl::StrCat("cannot open ", path, ": ", ZipErrorText(code)));
+    }
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": not an .npz archive (", ZipErrorText(code), ")"));
+  }
+  return ReadMembers(zip.get(), path);
+}
+
+absl::StatusOr<std::vector<NpyArray>> ParseNpz(absl::string_view bytes,
+                                               const std::string& origin) {
+  zip_error_t error;
+  zip_error_init(&error);
+  // The source reads `bytes` in place (no copy, freep 0); it lives as long as the archive.
+  zip_source_t* source = zip_source_buffer_create(bytes.data(), bytes.size(), 0, &error);
+  if (source == nullptr) {
+    std::string text = zip_error_strerror(&error);
+    zip_error_fini(&error);
+    return absl::ResourceExhaustedError(absl::StrCat(origin, ": ", text));
+  }
+  ZipArchive zip(zip_open_from_source(source, ZIP_RDONLY | ZIP_CHECKCONS, &error));
+  if (!zip) {
+    zip_source_free(source);
+    std::string text = zip_error_strerror(&error);
+    zip_error_fini(&error);
+    return absl::InvalidArgumentError(
+        absl::StrCat(origin, ": not an .npz archive (", text, ")"));
+  }
+  zip_error_fini(&error);
+  return ReadMembers(zip.get(), origin);
 }
 
 }  // namespace cadp

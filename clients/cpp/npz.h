@@ -23,6 +23,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 
 namespace cadp {
 
@@ -53,6 +54,8 @@ absl::Status WriteNpz(const std::string& path, const std::vector<NpyArray>& arra
 // Reads every member of an .npz archive, in archive order. NOT_FOUND for a missing file,
 // INVALID_ARGUMENT for one that is not a zip of .npy arrays, DATA_LOSS on a CRC mismatch.
 absl::StatusOr<std::vector<NpyArray>> ReadNpz(const std::string& path);
+// The same from an archive's bytes in memory; `origin` names it in the errors.
+absl::StatusOr<std::vector<NpyArray>> ParseNpz(absl::string_view bytes, const std::string& origin);
 
 }  // namespace cadp
 

@@ -75,8 +75,11 @@ absl::Status WritePolicyFile(const std::string& path, const ExportedPolicy& poli
   return WriteNpz(path, arrays);
 }
 
-absl::StatusOr<ExportedPolicy> ReadPolicyFile(const std::string& path) {
-  ASSIGN_OR_RETURN(std::vector<NpyArray> arrays, ReadNpz(path));
+namespace {
+
+// The policy in a file's arrays; `path` (or the bytes' origin) prefixes the errors.
+absl::StatusOr<ExportedPolicy> PolicyFromArrays(std::vector<NpyArray> arrays,
+                                                const std::string& path) {
   ExportedPolicy out;
   bool has_layout = false;
   for (NpyArray& a : arrays) {
@@ -131,6 +134,18 @@ absl::StatusOr<ExportedPolicy> ReadPolicyFile(const std::string& path) {
         absl::StrCat(path, ": no ", kPolicyLayoutMember, " member (not a cadp policy file)"));
   }
   return out;
+}
+
+}  // namespace
+
+absl::StatusOr<ExportedPolicy> ReadPolicyFile(const std::string& path) {
+  ASSIGN_OR_RETURN(std::vector<NpyArray> arrays, ReadNpz(path));
+  return PolicyFromArrays(std::move(arrays), path);
+}
+
+absl::StatusOr<ExportedPolicy> ParsePolicyFile(absl::string_view bytes, const std::string& origin) {
+  ASSIGN_OR_RETURN(std::vector<NpyArray> arrays, ParseNpz(bytes, origin));
+  return PolicyFromArrays(std::move(arrays), origin);
 }
 
 }  // namespace cadp

@@ -17,6 +17,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "clients/cpp/client.h"
 
 namespace cadp {
@@ -29,6 +30,8 @@ absl::Status WritePolicyFile(const std::string& path, const ExportedPolicy& poli
 // Reads a policy file: tensors in archive order, the layout and t_env. INVALID_ARGUMENT when the
 // file has no "__layout__" or its JSON lacks a field (the message names it).
 absl::StatusOr<ExportedPolicy> ReadPolicyFile(const std::string& path);
+// The same from a file's bytes in memory; `origin` names it in the errors.
+absl::StatusOr<ExportedPolicy> ParsePolicyFile(absl::string_view bytes, const std::string& origin);
 
 // The layout as the file's JSON object (compact, one line).
 std::string LayoutJson(const v1::PolicyInputLayout& layout, int64_t t_env);

@@ -127,9 +127,12 @@ absl::Status TensorArchive::GetMatrix(absl::string_view name, const std::vector<
     return absl::InvalidArgumentError(absl::StrCat("tensor ", name, " holds integers"));
   }
   const size_t count = e.data.size() / ElementSize(e.dtype);
-  if (static_cast<Index>(count) != rows * cols) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tensor ", name, " has ", count, " elements, expected ", rows * cols));
+  // Divides rather than multiplies: rows * cols of a caller's dimensions may overflow.
+  if (rows < 0 || cols < 0 ||
+      (cols == 0 ? count != 0 : (static_cast<Index>(count) % cols != 0 ||
+                                 static_cast<Index>(count) / cols != rows))) {
+    return absl::InvalidArgumentError(absl::StrCat("tensor ", name, " has ", count,
+                                                   " elements, expected ", rows, " x ", cols));
   }
   out->resize(rows, cols);
   if (e.dtype == DType::kFloat32) {
@@ -197,6 +200,8 @@ std::string TensorArchive::Serialize() const {
   AppendLe<uint64_t>(&out, Fnv1a64(out));
   return out;
 }
+
+uint64_t TensorArchive::Checksum(absl::string_view bytes) { return Fnv1a64(bytes); }
 
 absl::StatusOr<TensorArchive> TensorArchive::Parse(absl::string_view bytes) {
   if (bytes.size() < sizeof(kMagic) + 4 + 8 + 8 ||

@@ -72,6 +72,8 @@ class TensorArchive {
 
   std::string Serialize() const;
   static absl::StatusOr<TensorArchive> Parse(absl::string_view bytes);
+  // The FNV-1a-64 checksum a serialized archive ends with, of the bytes before it.
+  static uint64_t Checksum(absl::string_view bytes);
 
   // Writes to `path` through a temporary file in the same directory, fsynced and renamed, so a
   // crash leaves either the old file or the new one.
