@@ -23,7 +23,8 @@ limits instead of stepping):
   observations of its own 2 environments, which it steps with the actions it got (so every action
   the policy picks must be legal there);
 - watch: WatchRun streams of the training run (from the start, or from now, in turn), each
-  cancelled after 1-3 s; "WatchRun" latency is the time to the first event;
+  cancelled after 1-3 s; their latency is the time to the first event (from the start a replayed
+  one; from now the run's next one, so mostly the run's pace);
 - metrics: GetMetrics (the records since the last it saw, now and then the newest 10) and GetRun
   in turn;
 - limits: every 2 s CreateEnvironments with count --max_environments + 1, and every 10 s a burst
@@ -263,8 +264,12 @@ class LoadClient:
             k += 1
             self.calls += 1
             start = time.monotonic()
+            from_start = k % 2 == 1
+            # From the start the first event is history, answered at once; from now it is the
+            # run's next event, so that latency is mostly the run's pace.
+            name = "WatchRun/from_start" if from_start else "WatchRun/from_now"
             stream = self.training.WatchRun(
-                T.WatchRunRequest(run_id=self.run_id, from_start=k % 2 == 1),
+                T.WatchRunRequest(run_id=self.run_id, from_start=from_start),
                 timeout=self.deadline)
             cancelled = threading.Event()
 
@@ -279,7 +284,7 @@ class LoadClient:
             try:
                 for event in stream:
                     if first:
-                        self.stats.ok("WatchRun", time.monotonic() - start)
+                        self.stats.ok(name, time.monotonic() - start)
                         first = False
                     if event.run_id != self.run_id:
                         raise ClientCheck("WatchRun: an event of run %r" % event.run_id)

@@ -381,8 +381,11 @@ void Run::Work() {
     if (IsStorageError(st)) {
       // The disk refused a checkpoint or a record (full, most likely): the run's state is whole
       // in memory, so it pauses rather than fails, and ResumeRun continues once there is room.
-      // No pause checkpoint: it would meet the same disk.
-      final_state = RunState::kPaused;
+      // No pause checkpoint: it would meet the same disk. A stop asked for meanwhile still stops.
+      {
+        absl::MutexLock lock(&mu_);
+        final_state = stop_requested_ ? RunState::kStopped : RunState::kPaused;
+      }
       error = absl::StrFormat(
           "paused by a failed write at t_env %d: %s; make room, then ResumeRun (the newest "
           "checkpoint on disk is t_env %d)",

@@ -17,8 +17,9 @@ def test_a_short_load_keeps_errors_threads_and_memory_within_the_bounds():
     report = load.run_load(BIN_DIR, clients=8, duration=6.0)
     load.print_report(report)
     assert not report["failures"], report["failures"]
-    assert {"StepEnvironments", "ResetEnvironments", "Act", "CloseSession", "WatchRun",
-            "GetMetrics", "GetRun", "Evaluate"} <= set(report["rpcs"]), report["rpcs"]
+    assert {"StepEnvironments", "ResetEnvironments", "Act", "CloseSession",
+            "WatchRun/from_start", "GetMetrics", "GetRun", "Evaluate"} <= set(report["rpcs"]), (
+                report["rpcs"])
     # The probe's over-the-limit CreateEnvironments are refused, and counted as deliberate.
     assert report["deliberate_resource_exhausted"].get("CreateEnvironments", 0) >= 1, report
     assert report["errors"] == 0
