@@ -85,6 +85,10 @@ PAPER_WINDOW_T_ENV = 100000
 # interrupted and an uninterrupted run and are left out of every bit-exactness comparison.
 WALL_CLOCK_KEYS = ("env_steps_per_s", "learner_steps_per_s")
 BACKBONES = {"qmix": "QMIX", "vdn": "VDN", "qplex": "QPLEX", "none": "IQL"}
+# Algorithms other than the q_learner name the method themselves (learner.name; Weighted QMIX by
+# its weighting), whatever mixer they hold.
+METHODS = {"qtran_learner": "QTRAN"}
+WQMIX_METHODS = {"WQMIX_WEIGHTING_OPTIMISTIC": "OW-QMIX", "WQMIX_WEIGHTING_CENTRAL": "CW-QMIX"}
 
 
 def mixer_name(config):
@@ -94,6 +98,19 @@ def mixer_name(config):
     if "name" in mixer:
         return mixer["name"]
     return mixer["kind"].lower().replace("mixer_kind_", "")
+
+
+def backbone_name(config):
+    """The table's name of a run's value-decomposition method: the mixer's for the q_learner
+    (QMIX, VDN, QPLEX, IQL), else the algorithm's (QTRAN, OW-QMIX, CW-QMIX)."""
+    learner = config.get("learner", {})
+    name = learner.get("name", "q_learner")
+    if name == "max_q_learner":
+        weighting = learner.get("wqmix", {}).get("weighting", "WQMIX_WEIGHTING_CENTRAL")
+        return WQMIX_METHODS.get(weighting, name)
+    if name in METHODS:
+        return METHODS[name]
+    return BACKBONES.get(mixer_name(config), mixer_name(config))
 
 
 def now():
@@ -817,7 +834,7 @@ def load_results(results_dir, names):
                 "run_id": rid, "config": config, "info": info, "records": records,
                 "t_max": t_max, "window": window,
                 "cadp": config["agent"]["kind"] == "AGENT_KIND_CADP",
-                "backbone": BACKBONES.get(mixer_name(config), mixer_name(config)),
+                "backbone": backbone_name(config),
                 "scenario": config["scenario"]})
     return out
 

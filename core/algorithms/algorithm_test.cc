@@ -40,6 +40,37 @@ AlgorithmSetup QmixSetup(const EnvironmentSpec& spec) {
   return s;
 }
 
+// The other value-decomposition algorithms at small sizes: RNN agents, as their presets.
+AlgorithmSetup WeightedQmixSetup(const EnvironmentSpec& spec, WqmixWeighting weighting) {
+  AlgorithmSetup s = QmixSetup(spec);
+  s.agent.kind = AgentKind::kRnn;
+  s.learner.name = "max_q_learner";
+  s.learner.optimizer = OptimizerKind::kRmsProp;
+  s.learner.wqmix.weighting = weighting;
+  s.learner.wqmix.alpha = 0.5;
+  s.learner.wqmix.central_embed_dim = 16;
+  s.learner.wqmix.central_hidden_dim = 8;
+  return s;
+}
+
+AlgorithmSetup QtranSetup(const EnvironmentSpec& spec) {
+  AlgorithmSetup s = QmixSetup(spec);
+  s.agent.kind = AgentKind::kRnn;
+  s.mixer.name = "none";
+  s.learner.name = "qtran_learner";
+  s.learner.optimizer = OptimizerKind::kRmsProp;
+  s.learner.qtran.embed_dim = 8;
+  return s;
+}
+
+// Every replay algorithm's setup, by name, for the tests that hold for all of them.
+std::vector<std::pair<std::string, AlgorithmSetup>> ReplaySetups(const EnvironmentSpec& spec) {
+  return {{"q_learner", QmixSetup(spec)},
+          {"max_q_learner (OW)", WeightedQmixSetup(spec, WqmixWeighting::kOptimistic)},
+          {"max_q_learner (CW)", WeightedQmixSetup(spec, WqmixWeighting::kCentral)},
+          {"qtran_learner", QtranSetup(spec)}};
+}
+
 // One iteration as the Run drives it, with the algorithm's own latest snapshot.
 IterationResult Step(Algorithm& algorithm, EpisodeRunner& runner, int64_t* t_env,
                      int64_t* episode) {
@@ -74,24 +105,11 @@ TEST(AlgorithmRegistryTest, TheQLearnerIsRegisteredAndUnknownNamesAreRefused) {
   EXPECT_THAT(made.status().message(), HasSubstr("q_learner"));
 }
 
-TEST(AlgorithmRegistryTest, TheQLearnersMemoryEstimateCountsItsReplayBufferExactly) {
-  EpisodeRunner runner = MatrixRunner(1, 1);
-  AlgorithmSetup setup = QmixSetup(runner.spec());
-  const AlgorithmMemory small = FindAlgorithmType("q_learner")->estimate_memory(setup);
-  setup.learner.buffer_size *= 3;
-  const AlgorithmMemory large = FindAlgorithmType("q_learner")->estimate_memory(setup);
-  EXPECT_GT(small.data_bytes, 0);
-  EXPECT_EQ(large.data_bytes, 3 * small.data_bytes);
-  EXPECT_EQ(large.parameter_bytes, small.parameter_bytes);
-  EXPECT_GT(small.batch_bytes, 0);
-}
-
 // The seam's contract: what Save writes is the algorithm's whole state, so a fresh algorithm
 // loaded from it continues exactly (the same episodes, losses and weights), with its replay data
 // included; without the data it still restores the weights and refills its buffer.
-TEST(QLearningAlgorithmTest, SaveAndLoadContinueBitExactly) {
+void ExpectSaveAndLoadContinueBitExactly(const AlgorithmSetup& setup) {
   EpisodeRunner runner_a = MatrixRunner(2, 1), runner_b = MatrixRunner(2, 1);
-  const AlgorithmSetup setup = QmixSetup(runner_a.spec());
   auto a = CreateAlgorithm(setup);
   ASSERT_TRUE(a.ok()) << a.status();
   ASSERT_TRUE((*a)->PrepareTraining().ok());
@@ -114,10 +132,12 @@ TEST(QLearningAlgorithmTest, SaveAndLoadContinueBitExactly) {
     runner_b.env(i).set_random_state(runner_a.env(i).random_state());
   }
   int64_t t_b = t_env, episode_b = episode;
+  // Past a target update (every 6 episodes), so the restored targets are read too.
   for (int i = 0; i < 4; ++i) {
     const IterationResult ra = Step(**a, runner_a, &t_env, &episode);
     const IterationResult rb = Step(**b, runner_b, &t_b, &episode_b);
     ASSERT_EQ(ra.learner_steps, 1);
+    ASSERT_EQ(ra.metric_sums.size(), (*a)->metrics().size());
     ASSERT_EQ(ra.metric_sums, rb.metric_sums) << "iteration " << i;
     ASSERT_EQ(ra.episodes.size(), rb.episodes.size());
     for (size_t e = 0; e < ra.episodes.size(); ++e) {
@@ -132,6 +152,109 @@ TEST(QLearningAlgorithmTest, SaveAndLoadContinueBitExactly) {
   ASSERT_TRUE((*c)->Load(archive, /*load_data=*/false).ok());
   int64_t t_c = 0, episode_c = 0;
   EXPECT_EQ(Step(**c, runner_b, &t_c, &episode_c).learner_steps, 0);
+}
+
+TEST(QLearningAlgorithmTest, SaveAndLoadContinueBitExactly) {
+  EpisodeRunner runner = MatrixRunner(1, 1);
+  for (const auto& [name, setup] : ReplaySetups(runner.spec())) {
+    SCOPED_TRACE(name);
+    ExpectSaveAndLoadContinueBitExactly(setup);
+  }
+}
+
+// A checkpoint of one algorithm does not load into another: the entries differ (Weighted QMIX's
+// central networks, QTRAN's joint network), and Load says which is missing or mis-shaped.
+TEST(QLearningAlgorithmTest, ACheckpointDoesNotLoadIntoAnotherAlgorithm) {
+  EpisodeRunner runner = MatrixRunner(1, 1);
+  const auto setups = ReplaySetups(runner.spec());
+  for (size_t from = 0; from < setups.size(); ++from) {
+    auto a = CreateAlgorithm(setups[from].second);
+    ASSERT_TRUE(a.ok()) << a.status();
+    nn::TensorArchive archive;
+    (*a)->Save(/*include_data=*/false, &archive);
+    for (size_t to = 0; to < setups.size(); ++to) {
+      if (setups[to].second.learner.name == setups[from].second.learner.name) continue;
+      auto b = CreateAlgorithm(setups[to].second);
+      ASSERT_TRUE(b.ok());
+      const absl::Status st = (*b)->Load(archive, false);
+      EXPECT_FALSE(st.ok()) << setups[from].first << " into " << setups[to].first;
+    }
+  }
+}
+
+TEST(AlgorithmRegistryTest, WeightedQmixAndQtranAreRegisteredAndRefuseWhatTheyDoNotTrain) {
+  EpisodeRunner runner = MatrixRunner(1, 1);
+  const EnvironmentSpec spec = runner.spec();
+  for (const char* name : {"max_q_learner", "qtran_learner"}) {
+    const AlgorithmType* type = FindAlgorithmType(name);
+    ASSERT_NE(type, nullptr) << name;
+    EXPECT_TRUE(type->validate && type->create && type->estimate_memory) << name;
+    EXPECT_THAT(KnownAlgorithmNames(), HasSubstr(name));
+  }
+  const auto refused = [](const AlgorithmSetup& s, const std::string& field) {
+    auto made = CreateAlgorithm(s);
+    ASSERT_FALSE(made.ok()) << field;
+    EXPECT_EQ(made.status().code(), absl::StatusCode::kInvalidArgument) << field;
+    EXPECT_THAT(made.status().message(), HasSubstr(field));
+  };
+  AlgorithmSetup w = WeightedQmixSetup(spec, WqmixWeighting::kCentral);
+  w.agent.kind = AgentKind::kCadp;
+  refused(w, "agent.kind");
+  w = WeightedQmixSetup(spec, WqmixWeighting::kCentral);
+  w.mixer.name = "qplex";
+  refused(w, "mixer.name");
+  w = WeightedQmixSetup(spec, WqmixWeighting::kCentral);
+  w.learner.double_q = false;
+  refused(w, "learner.double_q");
+  w = WeightedQmixSetup(spec, WqmixWeighting::kCentral);
+  w.learner.wqmix.alpha = 0;
+  refused(w, "learner.wqmix.alpha");
+  w = WeightedQmixSetup(spec, WqmixWeighting::kCentral);
+  w.learner.wqmix.central_embed_dim = 0;
+  refused(w, "learner.wqmix.central_embed_dim");
+  AlgorithmSetup q = QtranSetup(spec);
+  q.mixer.name = "qmix";
+  refused(q, "mixer.name");
+  q = QtranSetup(spec);
+  q.agent.kind = AgentKind::kCadp;
+  refused(q, "agent.kind");
+  q = QtranSetup(spec);
+  q.learner.qtran.lambda_nopt = -1;
+  refused(q, "learner.qtran.lambda_nopt");
+}
+
+TEST(AlgorithmRegistryTest, EveryReplayAlgorithmsMemoryEstimateCountsItsReplayBufferExactly) {
+  EpisodeRunner runner = MatrixRunner(1, 1);
+  for (auto [name, setup] : ReplaySetups(runner.spec())) {
+    const AlgorithmType* type = FindAlgorithmType(setup.learner.name);
+    ASSERT_NE(type, nullptr) << name;
+    const AlgorithmMemory small = type->estimate_memory(setup);
+    setup.learner.buffer_size *= 3;
+    const AlgorithmMemory large = type->estimate_memory(setup);
+    EXPECT_GT(small.data_bytes, 0) << name;
+    EXPECT_EQ(large.data_bytes, 3 * small.data_bytes) << name;
+    EXPECT_EQ(large.parameter_bytes, small.parameter_bytes) << name;
+    EXPECT_GT(small.batch_bytes, 0) << name;
+    EXPECT_GT(small.parameter_bytes, 0) << name;
+  }
+}
+
+TEST(QLearningAlgorithmTest, EachAlgorithmReportsItsLossTermsByName) {
+  EpisodeRunner runner = MatrixRunner(1, 1);
+  const auto keys_of = [](const AlgorithmSetup& s) {
+    auto a = CreateAlgorithm(s);
+    CADP_CHECK(a.ok()) << a.status();
+    std::vector<std::string> keys;
+    for (const LearnerMetric& m : (*a)->metrics()) keys.push_back(m.key);
+    return keys;
+  };
+  EXPECT_THAT(
+      keys_of(WeightedQmixSetup(runner.spec(), WqmixWeighting::kOptimistic)),
+      ::testing::ElementsAre("loss", "qmix_loss", "central_loss", "grad_norm", "q_taken_mean",
+                             "central_q_taken_mean", "target_mean", "weight_mean"));
+  EXPECT_THAT(keys_of(QtranSetup(runner.spec())),
+              ::testing::ElementsAre("loss", "td_loss", "opt_loss", "nopt_loss", "grad_norm",
+                                     "q_taken_mean", "target_mean", "v_mean"));
 }
 
 TEST(QLearningAlgorithmTest, ReportsItsMetricsByNameAndEpsilonAsItsCollectionField) {

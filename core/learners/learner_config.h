@@ -1,5 +1,7 @@
-// LearnerConfig and PruningConfig: the Q-learner's hyperparameters (RunConfig.learner and
-// RunConfig.pruning; defaults as the CADP authors' QMIX_CADP config, cadp-reference section 5.2).
+// LearnerConfig and PruningConfig: the learners' hyperparameters (RunConfig.learner and
+// RunConfig.pruning; defaults as the CADP authors' QMIX_CADP config, cadp-reference section 5.2),
+// with the sections of the max_q_learner (Weighted QMIX, learner.wqmix.*) and the qtran_learner
+// (QTRAN-base, learner.qtran.*), which only those algorithms read.
 #ifndef CADP_CORE_LEARNERS_LEARNER_CONFIG_H_
 #define CADP_CORE_LEARNERS_LEARNER_CONFIG_H_
 
@@ -17,9 +19,42 @@ enum class PruningNormalization {
   kSumAgents,
 };
 
+// Weighted QMIX's weighting w of the QMIX loss (Rashid et al., 2020; oxwhirl/wqmix's
+// hysteretic_qmix: true is optimistic).
+enum class WqmixWeighting {
+  kOptimistic,  // OW-QMIX: w = 1 where Q_tot < y, else alpha
+  kCentral,     // CW-QMIX: w = 1 where u is the greedy joint action or y > Q-hat*(s, u-hat)
+};
+
+// The max_q_learner's own fields (learner.wqmix.*; defaults: oxwhirl/wqmix's cw_qmix.yaml, with
+// the paper's SMAC alpha for CW-QMIX; the ow_qmix preset sets OPTIMISTIC and 0.5).
+struct WqmixConfig {
+  WqmixWeighting weighting = WqmixWeighting::kCentral;
+  double alpha = 0.75;             // the weight of the down-weighted transitions (wqmix's w)
+  double qmix_loss_coef = 1.0;     // wqmix's qmix_loss
+  double central_loss_coef = 1.0;  // wqmix's central_loss
+  int central_embed_dim = 256;  // the feed-forward Q-hat* mixer's width (central_mixing_embed_dim)
+  int central_hidden_dim = 64;  // the central RNN agent's GRU width (central_rnn_hidden_dim)
+};
+
+// QTRAN's joint network size (PyMARL's network_size).
+enum class QtranNetworkSize {
+  kSmall,  // Q and V: two hidden layers of embed_dim
+  kBig,    // three
+};
+
+// The qtran_learner's own fields (learner.qtran.*; defaults: PyMARL's qtran.yaml).
+struct QtranConfig {
+  double lambda_opt = 1.0;   // weight of L_opt (PyMARL's opt_loss)
+  double lambda_nopt = 0.1;  // weight of L_nopt (PyMARL's nopt_min_loss)
+  int embed_dim = 64;        // Q_jt's and V_jt's width (PyMARL's mixing_embed_dim)
+  QtranNetworkSize network_size = QtranNetworkSize::kSmall;
+};
+
 struct LearnerConfig {
   // The training algorithm (core/algorithms' registry; PyMARL's `learner`): "q_learner" is the
-  // value-decomposition Q-learner family (IQL, VDN, QMIX, QPLEX, with or without CADP).
+  // value-decomposition Q-learner family (IQL, VDN, QMIX, QPLEX, with or without CADP);
+  // "max_q_learner" Weighted QMIX (OW-QMIX, CW-QMIX); "qtran_learner" QTRAN-base.
   std::string name = "q_learner";
   OptimizerKind optimizer = OptimizerKind::kAdam;
   double lr = 5e-4;
@@ -37,6 +72,8 @@ struct LearnerConfig {
   // A step's result depends on this count and the GEMM backend, not on which threads ran it.
   // 0: resolved by Run::Create to the process' learner thread cap (QLearner::Create: one).
   int threads = 0;
+  WqmixConfig wqmix;  // read by the max_q_learner only
+  QtranConfig qtran;  // read by the qtran_learner only
 };
 
 struct PruningConfig {

@@ -1,19 +1,23 @@
 // The PyTorch oracle for the whole CADP agent (both advice paths, both modes), the QMIX and QPLEX
-// mixers and one learner loss: tests/oracle/learner_oracle.py (Debian's python3-torch, float64)
-// writes fixed weights, a padded batch, Q-values, confidences, losses and every parameter's
-// gradient; the double instantiation must match to 1e-9 relative to each tensor's scale. Without
-// torch these tests fail; they never skip.
+// mixers and one learner loss of each learner (the Q-learner with CADP, Weighted QMIX's
+// max_q_learner, QTRAN's qtran_learner): tests/oracle/learner_oracle.py (Debian's python3-torch,
+// float64) writes fixed weights, a padded batch, Q-values, confidences, losses and every
+// parameter's gradient; the double instantiation must match to 1e-9 relative to each tensor's
+// scale. Without torch these tests fail; they never skip.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cstdlib>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <sstream>
 #include <string>
 
 #include "core/agents/agent_network.h"
+#include "core/learners/max_q_learner.h"
 #include "core/learners/q_learner.h"
+#include "core/learners/qtran_learner.h"
 
 #ifndef CADP_LEARNER_ORACLE_FIXTURE
 #error "CADP_LEARNER_ORACLE_FIXTURE must name the fixture file"
@@ -95,7 +99,7 @@ EnvironmentSpec Spec() {
   return s;
 }
 
-EpisodeBatch Batch() {
+EpisodeBatch Batch(const std::string& key = "") {
   EpisodeBatch b;
   b.batch_size = kB;
   b.max_t = kT;
@@ -113,7 +117,9 @@ EpisodeBatch Batch() {
   copy(At("batch.obs"), &b.obs);
   copy(At("batch.state"), &b.state);
   copy(At("batch.avail"), &b.avail_actions);
-  copy(At("batch.actions"), &b.actions);
+  // A case may take other actions (CW-QMIX's batch holds greedy joint actions).
+  const bool own = !key.empty() && Fixture().count(key + ".batch.actions") > 0;
+  copy(At(own ? key + ".batch.actions" : "batch.actions"), &b.actions);
   copy(At("batch.reward"), &b.reward);
   copy(At("batch.terminated"), &b.terminated);
   copy(At("batch.filled"), &b.filled);
@@ -179,6 +185,34 @@ TEST(LearnerOracleTest, CadpAgentForwardMatchesPyTorch) {
   }
 }
 
+// |got - want| / |want| for a scalar of the fixture, expected below 1e-9; returns it.
+double ExpectScalar(double got, const std::string& name) {
+  const double want = At(name)(0, 0);
+  const double error = std::abs(got - want) / std::max(std::abs(want), 1e-300);
+  EXPECT_LT(error, 1e-9) << name << " " << got << " vs " << want;
+  return error;
+}
+
+// Every parameter's gradient against "<key>.grad.<name>"; returns the largest relative error.
+double ExpectGradients(const nn::ParameterList<double>& params, const std::string& key) {
+  double worst = 0;
+  for (const auto& p : params) {
+    const MatrixD& want = At(key + ".grad." + p.name);
+    const MatrixD got = Eigen::Map<const MatrixD>(p.param->grad.data(), want.rows(), want.cols());
+    const double error = RelativeError(got, want);
+    EXPECT_LT(error, 1e-9) << key << " d/d " << p.name;
+    worst = std::max(worst, error);
+  }
+  return worst;
+}
+
+AgentConfig RnnAgent() {
+  AgentConfig c;
+  c.kind = AgentKind::kRnn;
+  c.hidden_dim = 8;
+  return c;
+}
+
 struct LearnerCase {
   std::string key;
   AdvicePath path;
@@ -239,20 +273,78 @@ TEST(LearnerOracleTest, LearnerLossAndGradientsMatchPyTorch) {
     SetParameters((*l)->parameters(), c.key + ".");
     SetParameters((*l)->target_parameters(), c.key + ".target.");
     const LearnerStats stats = (*l)->ComputeGradients(batch, 0.7);
-    EXPECT_LT(std::abs(stats.loss - At(c.key + ".loss")(0, 0)) / std::abs(stats.loss), 1e-9)
-        << c.key << " loss " << stats.loss << " vs " << At(c.key + ".loss")(0, 0);
-    EXPECT_LT(std::abs(stats.td_loss - At(c.key + ".td_loss")(0, 0)) / std::abs(stats.td_loss),
-              1e-9)
-        << c.key;
-    EXPECT_LT(std::abs(stats.pruning_loss - At(c.key + ".pruning_loss")(0, 0)) /
-                  std::abs(stats.pruning_loss),
-              1e-9)
-        << c.key;
-    for (const auto& p : (*l)->parameters()) {
-      const MatrixD& want = At(c.key + ".grad." + p.name);
-      const MatrixD got = Eigen::Map<const MatrixD>(p.param->grad.data(), want.rows(), want.cols());
-      EXPECT_LT(RelativeError(got, want), 1e-9) << c.key << " d/d " << p.name;
-    }
+    ExpectScalar(stats.loss, c.key + ".loss");
+    ExpectScalar(stats.td_loss, c.key + ".td_loss");
+    ExpectScalar(stats.pruning_loss, c.key + ".pruning_loss");
+    ExpectGradients((*l)->parameters(), c.key);
+  }
+}
+
+// OW-QMIX and CW-QMIX (oxwhirl/wqmix's max_q_learner): the weighted QMIX loss, Q-hat*'s loss and
+// the gradients of their weighted sum for all four networks. The target central networks carry
+// weights of their own, and CW's batch holds greedy joint actions, so each branch of the weights
+// counts (the oracle refuses a fixture that misses one).
+TEST(LearnerOracleTest, WeightedQmixLossAndGradientsMatchPyTorch) {
+  struct Case {
+    std::string key;
+    WqmixWeighting weighting;
+    double alpha, qmix_coef, central_coef;
+  };
+  for (const Case& c : {Case{"ow_qmix", WqmixWeighting::kOptimistic, 0.3, 0.7, 1.3},
+                        Case{"cw_qmix", WqmixWeighting::kCentral, 0.2, 1.2, 0.8}}) {
+    MixerConfig mixer;
+    mixer.Set("qmix", "embed_dim", 6)
+        .Set("qmix", "hypernet_layers", 2)
+        .Set("qmix", "hypernet_embed", 5);
+    LearnerConfig learner;
+    learner.wqmix = {.weighting = c.weighting,
+                     .alpha = c.alpha,
+                     .qmix_loss_coef = c.qmix_coef,
+                     .central_loss_coef = c.central_coef,
+                     .central_embed_dim = 7,
+                     .central_hidden_dim = 6};
+    auto l = BasicMaxQLearner<double>::Create(RnnAgent(), mixer, learner, Spec(), 1);
+    ASSERT_TRUE(l.ok()) << l.status();
+    SetParameters((*l)->parameters(), c.key + ".");
+    SetParameters((*l)->target_parameters(), c.key + ".target.");
+    const MaxQStats stats = (*l)->ComputeGradients(Batch(c.key));
+    double worst = ExpectScalar(stats.loss, c.key + ".loss");
+    worst = std::max(worst, ExpectScalar(stats.qmix_loss, c.key + ".qmix_loss"));
+    worst = std::max(worst, ExpectScalar(stats.central_loss, c.key + ".central_loss"));
+    worst = std::max(worst, ExpectScalar(stats.weight_mean, c.key + ".weight_mean"));
+    worst = std::max(worst, ExpectGradients((*l)->parameters(), c.key));
+    std::cout << c.key << ": largest relative error " << worst << "\n";
+  }
+}
+
+// QTRAN-base (PyMARL's qtran_learner): L_td, L_opt, L_nopt and the gradients of their weighted
+// sum, with double Q and a small joint network, and without double Q with a big one.
+TEST(LearnerOracleTest, QtranLossAndGradientsMatchPyTorch) {
+  struct Case {
+    std::string key;
+    bool double_q;
+    QtranNetworkSize size;
+    double lambda_opt, lambda_nopt;
+  };
+  for (const Case& c : {Case{"qtran", true, QtranNetworkSize::kSmall, 0.8, 0.3},
+                        Case{"qtran_single_q", false, QtranNetworkSize::kBig, 1.0, 0.1}}) {
+    LearnerConfig learner;
+    learner.double_q = c.double_q;
+    learner.qtran = {.lambda_opt = c.lambda_opt,
+                     .lambda_nopt = c.lambda_nopt,
+                     .embed_dim = 6,
+                     .network_size = c.size};
+    auto l = BasicQtranLearner<double>::Create(RnnAgent(), learner, Spec(), 1);
+    ASSERT_TRUE(l.ok()) << l.status();
+    SetParameters((*l)->parameters(), c.key + ".");
+    SetParameters((*l)->target_parameters(), c.key + ".target.");
+    const QtranStats stats = (*l)->ComputeGradients(Batch());
+    double worst = ExpectScalar(stats.loss, c.key + ".loss");
+    worst = std::max(worst, ExpectScalar(stats.td_loss, c.key + ".td_loss"));
+    worst = std::max(worst, ExpectScalar(stats.opt_loss, c.key + ".opt_loss"));
+    worst = std::max(worst, ExpectScalar(stats.nopt_loss, c.key + ".nopt_loss"));
+    worst = std::max(worst, ExpectGradients((*l)->parameters(), c.key));
+    std::cout << c.key << ": largest relative error " << worst << "\n";
   }
 }
 

@@ -55,8 +55,10 @@
 #include "core/agents/policy.h"
 #include "core/envs/episode_batch.h"
 #include "core/envs/spec.h"
+#include "core/learners/learner_batch.h"
 #include "core/learners/learner_config.h"
 #include "core/learners/learner_metric.h"
+#include "core/learners/learner_networks.h"
 #include "core/mixers/mixer.h"
 #include "core/mixers/mixer_config.h"
 #include "core/nn/optim.h"
@@ -83,8 +85,11 @@ struct LearnerStats {
 };
 
 // T = float for training; double for gradient checks and the PyTorch oracle.
+// metrics(), parameters() (agent.*, then mixer.*), target_parameters(), train_steps(),
+// Snapshot() and Save() are LearnerNetworks' (core/learners/learner_networks.h); the networks
+// are "agent" and "mixer", each with a target.
 template <typename T>
-class BasicQLearner {
+class BasicQLearner : public LearnerNetworks<T> {
  public:
   // INVALID_ARGUMENT for an inconsistent configuration (naming the field).
   static absl::StatusOr<std::unique_ptr<BasicQLearner>> Create(
@@ -104,30 +109,16 @@ class BasicQLearner {
   // (row b*T + t; padding included); IQL gives sum_i Q_i. No gradient; for tests and tools.
   std::vector<double> MixedQValues(const EpisodeBatch& batch);
 
-  // The scalars Train reports in LearnerStats::metrics: td_loss, pruning_loss (CADP agents),
-  // grad_norm, q_taken_mean, target_mean, self_confidence (CADP agents).
-  const std::vector<LearnerMetric>& metrics() const { return metrics_; }
+  // metrics(): td_loss, pruning_loss (CADP agents), grad_norm, q_taken_mean, target_mean,
+  // self_confidence (CADP agents), the scalars Train reports in LearnerStats::metrics.
 
-  // target agent and target mixer := agent and mixer.
+  // target agent and target mixer := agent and mixer (and the shards' copies).
   void UpdateTargets();
-  // A fresh immutable copy of the current agent weights.
-  std::shared_ptr<const Policy> Snapshot() const;
-
-  // Parameters, target networks, optimizer state and the step count, under "learner.".
-  void Save(nn::TensorArchive* archive) const;
-  // Restores what Save wrote; the next Train is then bit-identical to the saved learner's.
-  // NOT_FOUND / INVALID_ARGUMENT when the archive lacks an entry or shapes differ (the learner
-  // may then be partly restored: discard it).
+  // LearnerNetworks::Load, and the shards' targets from it.
   absl::Status Load(const nn::TensorArchive& archive);
 
-  // agent parameters ("agent.<name>") then mixer parameters ("mixer.<name>").
-  const nn::ParameterList<T>& parameters() const { return params_; }
-  // The target networks' parameters, named as parameters(); for tests that give the target
-  // weights of its own (after UpdateTargets both are equal, and a wrong network goes unseen).
-  nn::ParameterList<T> target_parameters();
   AgentNetwork<T>& agent() { return *agent_; }
   Mixer<T>* mixer() { return mixer_.get(); }
-  int64_t train_steps() const { return train_steps_; }
   const EnvironmentSpec& spec() const { return spec_; }
 
  private:
@@ -143,6 +134,8 @@ class BasicQLearner {
                             const ShardWeights* weights);
   LearnerStats ComputeSharded(const EpisodeBatch& batch, double pruning_weight);
   void PrepareBatch(const EpisodeBatch& batch);
+  // The target networks' values into a replica's (shards share the learner's targets).
+  void CopyTargetsTo(BasicQLearner& replica) const;
   void ComputeTargets(const EpisodeBatch& batch);
   // Q_tot of the taken actions at slots 0..T-1 (the taken Q [TB, N] itself for IQL), from the
   // online Q-values of all slots; fills QPLEX's one-hot joint action and max_a Q_i (detached).
@@ -155,18 +148,16 @@ class BasicQLearner {
   EnvironmentSpec spec_;
   std::unique_ptr<AgentNetwork<T>> agent_, target_agent_;
   std::unique_ptr<Mixer<T>> mixer_, target_mixer_;
-  nn::ParameterList<T> agent_params_, mixer_params_, target_agent_params_, target_mixer_params_;
-  nn::ParameterList<T> params_;
-  std::unique_ptr<nn::Optimizer<T>> optimizer_;
-  int64_t train_steps_ = 0;
-  std::vector<LearnerMetric> metrics_;
+  using LearnerNetworks<T>::networks_;
+  using LearnerNetworks<T>::params_;
+  using LearnerNetworks<T>::train_steps_;
 
   // Per-step buffers, reused (no allocation once warmed up for a batch shape).
   nn::Tape<T> tape_, target_tape_;
-  nn::Matrix<T> x_, h0_, states_cur_, states_next_, avail_, key_mask_;
-  nn::Matrix<T> mask_, mask_agents_, reward_, terminated_, y_;
-  nn::Matrix<T> target_agent_qs_, target_max_qs_, next_onehot_, cur_onehot_, max_qs_, target_tot_;
-  std::vector<int> actions_idx_, next_actions_, diag_idx_;
+  LearnerBatch<T> data_;
+  nn::Matrix<T> h0_, mask_agents_, y_, target_agent_qs_, target_tot_;
+  MixScratch<T> mix_scratch_, target_mix_scratch_;
+  std::vector<int> next_actions_, diag_idx_;
 
   // Shards 1..S-1 of a sharded step (shard 0 is this learner), and their sub-batches.
   std::vector<std::unique_ptr<BasicQLearner>> replicas_;

@@ -3,9 +3,11 @@
 #include <string>
 #include <vector>
 
+#include "core/mixers/feedforward.h"
 #include "core/mixers/mixer.h"
 #include "core/mixers/qmix.h"
 #include "core/mixers/qplex.h"
+#include "core/mixers/qtran.h"
 #include "core/nn/gradcheck.h"
 #include "core/nn/ops.h"
 
@@ -137,6 +139,93 @@ TEST(MixersTest, QplexGradientsMatchFiniteDifferences) {
   CheckMixerGradients(c, Spec(3, 2, 8, 2));
   c.Set("qplex", "weights", "general").Set("qplex", "adv_hypernet_layers", 3);
   CheckMixerGradients(c, Spec(3, 2, 8, 2));
+}
+
+int64_t ParameterCount(nn::Module<double>& m) {
+  int64_t n = 0;
+  for (const auto& p : m.NamedParameters()) n += p.param->value.size();
+  return n;
+}
+
+// Weighted QMIX's central mixer: wqmix's QMixerCentralFF names, its declared size, and no
+// monotonicity constraint (a gradient with respect to some Q_i is negative somewhere).
+TEST(MixersTest, FeedForwardMixerHasWqmixsNamesSizesAndGradients) {
+  Rng rng(4);
+  const EnvironmentSpec spec = Spec(3, 2, 5, 1);
+  FeedForwardMixer<double> m(/*embed_dim=*/6, spec, &rng);
+  std::vector<std::string> names;
+  for (const auto& p : m.NamedParameters()) names.push_back(p.name);
+  const std::vector<std::string> expected = {
+      "net.0.weight", "net.0.bias", "net.2.weight", "net.2.bias", "net.4.weight", "net.4.bias",
+      "net.6.weight", "net.6.bias", "V.0.weight",   "V.0.bias",   "V.2.weight",   "V.2.bias"};
+  EXPECT_EQ(names, expected);
+  EXPECT_EQ(ParameterCount(m), FeedForwardMixer<double>::ParameterCount(6, spec));
+  EXPECT_EQ(m.NamedParameters()[0].param->value.cols(), 5 + 3);  // [s; q_1..q_N]
+  const MatrixD q = nn::RandomMatrix(20, 3, &rng, -5, 5), s = nn::RandomMatrix(20, 5, &rng);
+  auto result = nn::CheckGradients(
+      [&](nn::Tape<double>& tape, const std::vector<nn::Var<double>>& in) {
+        return m.Forward(tape, {in[0], tape.Input(s)}).q_tot;
+      },
+      {q}, m.NamedParameters());
+  EXPECT_GT(result.checked, 0);
+  EXPECT_LT(result.max_error, 1e-6) << result.where;
+  nn::Tape<double> tape;
+  nn::Parameter<double> qp(20, 3, {20, 3});
+  qp.value = q;
+  tape.Backward(nn::Sum(m.Forward(tape, {tape.Param(&qp), tape.Input(s)}).q_tot));
+  EXPECT_LT(qp.grad.minCoeff(), 0.0) << "no negative dQ*/dQ_i: is it constrained?";
+}
+
+// QTRAN's joint network: PyMARL's QTranBase names and sizes (small and big), gradients with
+// respect to the hidden states (L_td trains the agents through them) and every parameter, and the
+// sum over agents (permuting the agents leaves Q_jt unchanged).
+TEST(MixersTest, QtranJointNetworkHasPymarlsNamesSizesAndGradients) {
+  Rng rng(5);
+  const EnvironmentSpec spec = Spec(3, 4, 5, 1);
+  const int R = 4, N = 3, A = 4, H = 6;
+  for (bool big : {false, true}) {
+    QtranJointNetwork<double> m(/*embed_dim=*/7, big, H, spec, &rng);
+    std::vector<std::string> names;
+    for (const auto& p : m.NamedParameters()) names.push_back(p.name);
+    std::vector<std::string> expected = {"Q.0.weight", "Q.0.bias",   "Q.2.weight",
+                                         "Q.2.bias",   "Q.4.weight", "Q.4.bias"};
+    if (big) expected.insert(expected.end(), {"Q.6.weight", "Q.6.bias"});
+    for (const char* n :
+         {"V.0.weight", "V.0.bias", "V.2.weight", "V.2.bias", "V.4.weight", "V.4.bias"}) {
+      expected.push_back(n);
+    }
+    if (big) expected.insert(expected.end(), {"V.6.weight", "V.6.bias"});
+    for (const char* n : {"action_encoding.0.weight", "action_encoding.0.bias",
+                          "action_encoding.2.weight", "action_encoding.2.bias"}) {
+      expected.push_back(n);
+    }
+    EXPECT_EQ(names, expected) << "big " << big;
+    EXPECT_EQ(ParameterCount(m), QtranJointNetwork<double>::ParameterCount(7, big, H, spec));
+    const MatrixD s = nn::RandomMatrix(R, 5, &rng), h = nn::RandomMatrix(R * N, H, &rng);
+    MatrixD onehot = MatrixD::Zero(R * N, A);
+    for (int r = 0; r < R * N; ++r) onehot(r, static_cast<int>(rng.UniformInt(A))) = 1;
+    auto result = nn::CheckGradients(
+        [&](nn::Tape<double>& tape, const std::vector<nn::Var<double>>& in) {
+          return nn::ConcatRows<double>(
+              {m.JointQ(tape, tape.Input(s), in[0], &onehot), m.V(tape, tape.Input(s))});
+        },
+        {h}, m.NamedParameters());
+    EXPECT_GT(result.checked, 0);
+    EXPECT_LT(result.max_error, 1e-6) << result.where;
+    // Agents 0 and 2 swapped in every transition.
+    MatrixD h_swapped = h, onehot_swapped = onehot;
+    for (int r = 0; r < R; ++r) {
+      h_swapped.row(r * N) = h.row(r * N + 2);
+      h_swapped.row(r * N + 2) = h.row(r * N);
+      onehot_swapped.row(r * N) = onehot.row(r * N + 2);
+      onehot_swapped.row(r * N + 2) = onehot.row(r * N);
+    }
+    nn::Tape<double> tape;
+    const MatrixD q = m.JointQ(tape, tape.Input(s), tape.Input(h), &onehot).value();
+    const MatrixD q_swapped =
+        m.JointQ(tape, tape.Input(s), tape.Input(h_swapped), &onehot_swapped).value();
+    EXPECT_LT((q - q_swapped).cwiseAbs().maxCoeff(), 1e-12);
+  }
 }
 
 TEST(MixersTest, QplexNeedsUnitDim) {

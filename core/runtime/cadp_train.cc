@@ -40,7 +40,8 @@
 #include "core/util/logging.h"
 
 ABSL_FLAG(std::string, preset, "qmix_cadp",
-          "Preset name (qmix_cadp, vdn_cadp, qplex_cadp, qmix, vdn, qplex, iql)");
+          "Preset name (qmix_cadp, vdn_cadp, qplex_cadp, qmix, vdn, qplex, iql, ow_qmix, cw_qmix, "
+          "qtran)");
 ABSL_FLAG(std::string, scenario, "combat/3m", "Scenario, e.g. combat/5m_vs_6m");
 ABSL_FLAG(uint64_t, seed, 1, "Random seed");
 ABSL_FLAG(int64_t, t_max, 0, "Training env steps (0 = the preset's)");
@@ -238,14 +239,17 @@ int main(int argc, char** argv) {
         } else if (r["test_battle_won_mean"].type() == cadp::Json::Type::kNumber) {
           test = absl::StrFormat(" test_won=%.3f", r["test_battle_won_mean"].number());
         }
+        // The TD loss where the algorithm has one by that name, else its total loss (the
+        // max_q_learner's qmix_loss + central_loss).
+        const bool td = !r["td_loss"].is_null() || r["loss"].is_null();
         std::cout << absl::StrFormat(
-                         "t_env=%d episodes=%d phase=%s eps=%.3f return=%s%s td=%s prune=%s "
+                         "t_env=%d episodes=%d phase=%s eps=%.3f return=%s%s %s=%s prune=%s "
                          "self_conf=%s env_steps/s=%.0f eta=%.0fs",
                          static_cast<int64_t>(t), static_cast<int64_t>(r["episode"].number()),
                          r["phase"].string(), r["epsilon"].number(),
-                         Field(r, "train_return_mean", 4), test, Field(r, "td_loss", 4),
-                         Field(r, "pruning_loss", 4), Field(r, "self_confidence", 4),
-                         r["env_steps_per_s"].number(), eta)
+                         Field(r, "train_return_mean", 4), test, td ? "td" : "loss",
+                         Field(r, td ? "td_loss" : "loss", 4), Field(r, "pruning_loss", 4),
+                         Field(r, "self_confidence", 4), r["env_steps_per_s"].number(), eta)
                   << std::endl;
       } else if (e.kind == cadp::RunEvent::Kind::kPhaseChange) {
         std::cout << "phase -> " << e.data["phase"].string()

@@ -6,12 +6,40 @@
 namespace cadp {
 namespace {
 
+// The published configs of the other value-decomposition baselines (baselines-vd-pg.md sections 2
+// and 3): PyMARL's RMSprop (lr 5e-4, alpha 0.99, eps 1e-5), where the CADP presets use the
+// authors' Adam; batch, buffer, target interval, epsilon schedule and double Q as the defaults.
+void PymarlOptimizer(RunConfig& c) { c.learner.optimizer = OptimizerKind::kRmsProp; }
+
+// oxwhirl/wqmix's ow_qmix.yaml / cw_qmix.yaml: QMIX with two-layer hypernetworks (embed 32,
+// hypernet_embed 64), the central RNN agent (64) and feed-forward mixer (256), both loss
+// coefficients 1; alpha the paper's SMAC values (OW 0.5, CW 0.75; the repository's yaml has 0.1).
+void WeightedQmix(RunConfig& c, WqmixWeighting weighting, double alpha) {
+  PymarlOptimizer(c);
+  c.learner.name = "max_q_learner";
+  c.mixer.Set("qmix", "hypernet_layers", 2).Set("qmix", "hypernet_embed", 64);
+  c.learner.wqmix.weighting = weighting;
+  c.learner.wqmix.alpha = alpha;
+}
+
+void OwQmix(RunConfig& c) { WeightedQmix(c, WqmixWeighting::kOptimistic, 0.5); }
+void CwQmix(RunConfig& c) { WeightedQmix(c, WqmixWeighting::kCentral, 0.75); }
+
+// PyMARL's qtran.yaml: qtran_base, qtran_paper, network_size small, mixing_embed_dim 64,
+// opt_loss 1, nopt_min_loss 0.1 (the learner.qtran defaults); no mixer of the registry.
+void Qtran(RunConfig& c) {
+  PymarlOptimizer(c);
+  c.learner.name = "qtran_learner";
+}
+
 struct PresetDef {
   const char* name;
   const char* description;
   AgentKind agent;
   const char* mixer;  // a registered mixer (core/mixers/registry.h)
   double alpha;  // the authors' config value (QMIX_CADP 0.5; VDN_CADP and QPLEX_CADP 1.0)
+  // The algorithm's own values (learner.name and its section) when it is not the q_learner.
+  void (*algorithm)(RunConfig&) = nullptr;
 };
 
 constexpr PresetDef kPresets[] = {
@@ -22,10 +50,14 @@ constexpr PresetDef kPresets[] = {
      AgentKind::kCadp, "qplex", 1.0},
     {"qmix", "QMIX with PyMARL's RNN agent", AgentKind::kRnn, "qmix", 0.0},
     {"vdn", "VDN with PyMARL's RNN agent", AgentKind::kRnn, "vdn", 0.0},
-    {"qplex", "QPLEX (DMAQ-Qatten) with PyMARL's RNN agent", AgentKind::kRnn, "qplex",
-     0.0},
-    {"iql", "Independent Q-learning with PyMARL's RNN agent", AgentKind::kRnn, "none",
-     0.0},
+    {"qplex", "QPLEX (DMAQ-Qatten) with PyMARL's RNN agent", AgentKind::kRnn, "qplex", 0.0},
+    {"iql", "Independent Q-learning with PyMARL's RNN agent", AgentKind::kRnn, "none", 0.0},
+    {"ow_qmix", "OW-QMIX: Weighted QMIX, optimistic weighting, alpha 0.5 (oxwhirl/wqmix)",
+     AgentKind::kRnn, "qmix", 0.0, OwQmix},
+    {"cw_qmix", "CW-QMIX: Weighted QMIX, centrally-weighted, alpha 0.75 (oxwhirl/wqmix)",
+     AgentKind::kRnn, "qmix", 0.0, CwQmix},
+    {"qtran", "QTRAN-base with PyMARL's RNN agent (PyMARL's qtran_learner)", AgentKind::kRnn,
+     "none", 0.0, Qtran},
 };
 
 // The paper's appendix B and figure budgets, per scenario.
@@ -77,6 +109,7 @@ absl::StatusOr<RunConfig> PresetConfig(absl::string_view preset, absl::string_vi
     c.pruning.alpha = p.alpha;
     c.t_max = 1050000;
     c.pruning.start_t_env = 700000;
+    if (p.algorithm != nullptr) p.algorithm(c);
     ApplyScenarioValues(p, scenario, c);
     return c;
   }

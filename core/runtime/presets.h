@@ -1,7 +1,8 @@
 // Presets: named RunConfigs that mirror the CADP paper (appendix B) and the authors' configs
 // (cadp-reference section 5): qmix_cadp, vdn_cadp, qplex_cadp, and the baselines qmix, vdn,
-// qplex, iql. Per-scenario values follow the paper where it speaks (docs/algorithms.md lists every
-// value and where it comes from); every field stays overridable.
+// qplex, iql, ow_qmix, cw_qmix and qtran (the last three with their own published configs,
+// baselines-vd-pg.md sections 2 and 3). Per-scenario values follow the paper where it speaks
+// (docs/algorithms.md lists every value and where it comes from); every field stays overridable.
 //
 // Thread-safety: safe for concurrent use (pure functions).
 //

@@ -1,5 +1,6 @@
 #include "core/runtime/run_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <tuple>
@@ -50,6 +51,11 @@ const EnumNames<AdvicePath> kAdvicePaths{
     "ADVICE_PATH_", {{"HEAD", AdvicePath::kHead}, {"RECURRENT", AdvicePath::kRecurrent}}};
 const EnumNames<OptimizerKind> kOptimizers{
     "OPTIMIZER_", {{"ADAM", OptimizerKind::kAdam}, {"RMSPROP", OptimizerKind::kRmsProp}}};
+const EnumNames<WqmixWeighting> kWqmixWeightings{
+    "WQMIX_WEIGHTING_",
+    {{"OPTIMISTIC", WqmixWeighting::kOptimistic}, {"CENTRAL", WqmixWeighting::kCentral}}};
+const EnumNames<QtranNetworkSize> kQtranNetworkSizes{
+    "QTRAN_NETWORK_SIZE_", {{"SMALL", QtranNetworkSize::kSmall}, {"BIG", QtranNetworkSize::kBig}}};
 const EnumNames<PruningNormalization> kNormalizations{
     "PRUNING_NORMALIZATION_",
     {{"MEAN_ENTRIES", PruningNormalization::kMeanEntries},
@@ -112,7 +118,18 @@ struct Field {
   std::string path;
   std::function<Json(const RunConfig&)> get;
   std::function<absl::Status(RunConfig&, absl::string_view)> set;
+  // Whether RunConfigToJson writes it (an algorithm's own section only for that algorithm, as a
+  // mixer's fields only for that mixer); empty: always.
+  std::function<bool(const RunConfig&)> written = {};
 };
+
+// The fields of one algorithm's section (learner.<section>.*), written for that algorithm only.
+std::vector<Field> ForAlgorithm(const char* algorithm, std::vector<Field> fields) {
+  for (Field& f : fields) {
+    f.written = [algorithm](const RunConfig& c) { return c.learner.name == algorithm; };
+  }
+  return fields;
+}
 
 absl::Status Expected(absl::string_view path, absl::string_view value, absl::string_view what) {
   return absl::InvalidArgumentError(absl::StrCat(path, ": '", value, "' is not ", what));
@@ -187,57 +204,86 @@ Field RegisteredNameField(std::string path, std::string what, Member member,
   [](auto& c) -> auto& { return c.expr; }
 
 const std::vector<Field>& Fields() {
-  static const auto* fields = new std::vector<Field>{
-      {"scenario", [](const RunConfig& c) { return Json(c.scenario); },
-       [](RunConfig& c, absl::string_view v) {
-         c.scenario = std::string(v);
-         return absl::OkStatus();
-       }},
-      IntField("seed", CADP_M(seed)),
-      IntField("t_max", CADP_M(t_max)),
-      EnumField("agent.kind", kAgentKinds, CADP_M(agent.kind)),
-      IntField("agent.hidden_dim", CADP_M(agent.hidden_dim)),
-      IntField("agent.attention_heads", CADP_M(agent.attention_heads)),
-      IntField("agent.attention_embed_dim", CADP_M(agent.attention_embed_dim)),
-      EnumField("agent.advice_path", kAdvicePaths, CADP_M(agent.advice_path)),
-      BoolField("agent.input_last_action", CADP_M(agent.input_last_action)),
-      BoolField("agent.input_agent_id", CADP_M(agent.input_agent_id)),
-      BoolField("agent.mask_dead_agents", CADP_M(agent.mask_dead_agents)),
-      // The mixer's own fields are the registry's (mixer.<mixer>.<field>, SetRunConfigField).
-      RegisteredNameField("mixer.name", "mixer", CADP_M(mixer.name),
-                          [](absl::string_view v) { return FindMixerType(v) != nullptr; },
-                          KnownMixerNames),
-      // The algorithm by its registered name (core/algorithms/algorithm.h).
-      RegisteredNameField("learner.name", "algorithm", CADP_M(learner.name),
-                          [](absl::string_view v) { return FindAlgorithmType(v) != nullptr; },
-                          KnownAlgorithmNames),
-      EnumField("learner.optimizer", kOptimizers, CADP_M(learner.optimizer)),
-      DoubleField("learner.lr", CADP_M(learner.lr)),
-      DoubleField("learner.gamma", CADP_M(learner.gamma)),
-      IntField("learner.batch_size", CADP_M(learner.batch_size)),
-      IntField("learner.buffer_size", CADP_M(learner.buffer_size)),
-      IntField("learner.target_update_interval_episodes",
-               CADP_M(learner.target_update_interval_episodes)),
-      DoubleField("learner.grad_norm_clip", CADP_M(learner.grad_norm_clip)),
-      BoolField("learner.double_q", CADP_M(learner.double_q)),
-      DoubleField("learner.td_lambda", CADP_M(learner.td_lambda)),
-      DoubleField("learner.optim_alpha", CADP_M(learner.optim_alpha)),
-      DoubleField("learner.optim_eps", CADP_M(learner.optim_eps)),
-      IntField("learner.threads", CADP_M(learner.threads)),
-      DoubleField("exploration.epsilon_start", CADP_M(exploration.epsilon_start)),
-      DoubleField("exploration.epsilon_finish", CADP_M(exploration.epsilon_finish)),
-      IntField("exploration.epsilon_anneal_t_env", CADP_M(exploration.epsilon_anneal_t_env)),
-      DoubleField("pruning.alpha", CADP_M(pruning.alpha)),
-      IntField("pruning.start_t_env", CADP_M(pruning.start_t_env)),
-      EnumField("pruning.normalization", kNormalizations, CADP_M(pruning.normalization)),
-      IntField("evaluation.test_interval", CADP_M(evaluation.test_interval)),
-      IntField("evaluation.test_episodes", CADP_M(evaluation.test_episodes)),
-      IntField("runner.parallel_envs", CADP_M(runner.parallel_envs)),
-      IntField("checkpoint.interval_t_env", CADP_M(checkpoint.interval_t_env)),
-      IntField("checkpoint.keep", CADP_M(checkpoint.keep)),
-      BoolField("checkpoint.include_replay", CADP_M(checkpoint.include_replay)),
-      IntField("log_interval_t_env", CADP_M(log_interval_t_env)),
-  };
+  static const auto* fields = [] {
+    auto* all = new std::vector<Field>{
+        {"scenario", [](const RunConfig& c) { return Json(c.scenario); },
+         [](RunConfig& c, absl::string_view v) {
+           c.scenario = std::string(v);
+           return absl::OkStatus();
+         }},
+        IntField("seed", CADP_M(seed)),
+        IntField("t_max", CADP_M(t_max)),
+        EnumField("agent.kind", kAgentKinds, CADP_M(agent.kind)),
+        IntField("agent.hidden_dim", CADP_M(agent.hidden_dim)),
+        IntField("agent.attention_heads", CADP_M(agent.attention_heads)),
+        IntField("agent.attention_embed_dim", CADP_M(agent.attention_embed_dim)),
+        EnumField("agent.advice_path", kAdvicePaths, CADP_M(agent.advice_path)),
+        BoolField("agent.input_last_action", CADP_M(agent.input_last_action)),
+        BoolField("agent.input_agent_id", CADP_M(agent.input_agent_id)),
+        BoolField("agent.mask_dead_agents", CADP_M(agent.mask_dead_agents)),
+        // The mixer's own fields are the registry's (mixer.<mixer>.<field>, SetRunConfigField).
+        RegisteredNameField(
+            "mixer.name", "mixer", CADP_M(mixer.name),
+            [](absl::string_view v) { return FindMixerType(v) != nullptr; }, KnownMixerNames),
+        // The algorithm by its registered name (core/algorithms/algorithm.h).
+        RegisteredNameField(
+            "learner.name", "algorithm", CADP_M(learner.name),
+            [](absl::string_view v) { return FindAlgorithmType(v) != nullptr; },
+            KnownAlgorithmNames),
+        EnumField("learner.optimizer", kOptimizers, CADP_M(learner.optimizer)),
+        DoubleField("learner.lr", CADP_M(learner.lr)),
+        DoubleField("learner.gamma", CADP_M(learner.gamma)),
+        IntField("learner.batch_size", CADP_M(learner.batch_size)),
+        IntField("learner.buffer_size", CADP_M(learner.buffer_size)),
+        IntField("learner.target_update_interval_episodes",
+                 CADP_M(learner.target_update_interval_episodes)),
+        DoubleField("learner.grad_norm_clip", CADP_M(learner.grad_norm_clip)),
+        BoolField("learner.double_q", CADP_M(learner.double_q)),
+        DoubleField("learner.td_lambda", CADP_M(learner.td_lambda)),
+        DoubleField("learner.optim_alpha", CADP_M(learner.optim_alpha)),
+        DoubleField("learner.optim_eps", CADP_M(learner.optim_eps)),
+        IntField("learner.threads", CADP_M(learner.threads)),
+        DoubleField("exploration.epsilon_start", CADP_M(exploration.epsilon_start)),
+        DoubleField("exploration.epsilon_finish", CADP_M(exploration.epsilon_finish)),
+        IntField("exploration.epsilon_anneal_t_env", CADP_M(exploration.epsilon_anneal_t_env)),
+        DoubleField("pruning.alpha", CADP_M(pruning.alpha)),
+        IntField("pruning.start_t_env", CADP_M(pruning.start_t_env)),
+        EnumField("pruning.normalization", kNormalizations, CADP_M(pruning.normalization)),
+        IntField("evaluation.test_interval", CADP_M(evaluation.test_interval)),
+        IntField("evaluation.test_episodes", CADP_M(evaluation.test_episodes)),
+        IntField("runner.parallel_envs", CADP_M(runner.parallel_envs)),
+        IntField("checkpoint.interval_t_env", CADP_M(checkpoint.interval_t_env)),
+        IntField("checkpoint.keep", CADP_M(checkpoint.keep)),
+        BoolField("checkpoint.include_replay", CADP_M(checkpoint.include_replay)),
+        IntField("log_interval_t_env", CADP_M(log_interval_t_env)),
+    };
+    // The algorithms' own sections, after learner.threads (their place in the proto).
+    std::vector<Field> own = ForAlgorithm(
+        "max_q_learner",
+        {
+            EnumField("learner.wqmix.weighting", kWqmixWeightings, CADP_M(learner.wqmix.weighting)),
+            DoubleField("learner.wqmix.alpha", CADP_M(learner.wqmix.alpha)),
+            DoubleField("learner.wqmix.qmix_loss_coef", CADP_M(learner.wqmix.qmix_loss_coef)),
+            DoubleField("learner.wqmix.central_loss_coef", CADP_M(learner.wqmix.central_loss_coef)),
+            IntField("learner.wqmix.central_embed_dim", CADP_M(learner.wqmix.central_embed_dim)),
+            IntField("learner.wqmix.central_hidden_dim", CADP_M(learner.wqmix.central_hidden_dim)),
+        });
+    for (Field& f : ForAlgorithm(
+             "qtran_learner",
+             {
+                 DoubleField("learner.qtran.lambda_opt", CADP_M(learner.qtran.lambda_opt)),
+                 DoubleField("learner.qtran.lambda_nopt", CADP_M(learner.qtran.lambda_nopt)),
+                 IntField("learner.qtran.embed_dim", CADP_M(learner.qtran.embed_dim)),
+                 EnumField("learner.qtran.network_size", kQtranNetworkSizes,
+                           CADP_M(learner.qtran.network_size)),
+             })) {
+      own.push_back(std::move(f));
+    }
+    auto at = std::find_if(all->begin(), all->end(),
+                           [](const Field& f) { return f.path == "learner.threads"; });
+    all->insert(at + 1, own.begin(), own.end());
+    return all;
+  }();
   return *fields;
 }
 
@@ -315,23 +361,34 @@ absl::Status ApplyRunConfigJson(RunConfig* config, const Json& json) {
   return ApplyJsonAt(config, json, "");
 }
 
+namespace {
+
+// Sets the leaf at a dotted path below `node`, making the objects on the way ("learner.wqmix.alpha"
+// -> {"learner": {"wqmix": {"alpha": ...}}}), in the order fields come.
+void SetAtPath(Json* node, absl::string_view path, Json value) {
+  const size_t dot = path.find('.');
+  if (dot == absl::string_view::npos) {
+    node->Set(std::string(path), std::move(value));
+    return;
+  }
+  const std::string key(path.substr(0, dot));
+  Json child = (*node)[key].is_object() ? (*node)[key] : Json::Object();
+  SetAtPath(&child, path.substr(dot + 1), std::move(value));
+  node->Set(key, std::move(child));
+}
+
+}  // namespace
+
 Json RunConfigToJson(const RunConfig& config) {
   Json out = Json::Object();
   for (const Field& f : Fields()) {
-    // Nest by path: "agent.hidden_dim" -> {"agent": {"hidden_dim": ...}}.
-    const size_t dot = f.path.find('.');
-    if (dot == std::string::npos) {
-      out.Set(f.path, f.get(config));
-      if (f.path == "scenario") {
-        Json options = Json::Object();
-        for (const auto& [k, v] : config.env_options) options.Set(k, v);
-        out.Set("env_options", options);
-      }
-      continue;
+    if (f.written && !f.written(config)) continue;
+    SetAtPath(&out, f.path, f.get(config));
+    if (f.path == "scenario") {
+      Json options = Json::Object();
+      for (const auto& [k, v] : config.env_options) options.Set(k, v);
+      out.Set("env_options", options);
     }
-    const std::string group = f.path.substr(0, dot);
-    Json section = out[group].is_object() ? out[group] : Json::Object();
-    section.Set(f.path.substr(dot + 1), f.get(config));
     if (f.path == "mixer.name") {
       // The chosen mixer's fields, resolved over its defaults: {"name": "qplex", "qplex": {...}}.
       // A config that does not resolve (an unknown name) writes its name alone; validation says
@@ -344,10 +401,9 @@ Json RunConfigToJson(const RunConfig& config) {
           fields.Set(type->fields[k].name,
                      MixerValueJson(type->fields[k], params->values()[k].second));
         }
-        section.Set(config.mixer.name, fields);
+        SetAtPath(&out, absl::StrCat("mixer.", config.mixer.name), fields);
       }
     }
-    out.Set(group, section);
   }
   return out;
 }

@@ -1,5 +1,7 @@
 #include "core/runtime/run_config.h"
 
+#include <algorithm>
+
 #include "core/runtime/presets.h"
 #include "gtest/gtest.h"
 
@@ -143,6 +145,75 @@ TEST(PresetsTest, PaperValuesPerScenario) {
     auto c = PresetConfig(p.name, "combat/3m");
     ASSERT_TRUE(c.ok());
     EXPECT_TRUE(ValidateRunConfig(*c).ok()) << p.name;
+  }
+}
+
+// Issue 14: the other value-decomposition baselines with their published configs.
+TEST(PresetsTest, WeightedQmixAndQtranPresetsCarryTheirPublishedConfigs) {
+  for (const char* name : {"ow_qmix", "cw_qmix"}) {
+    const RunConfig c = *PresetConfig(name, "combat/3m");
+    EXPECT_EQ(c.learner.name, "max_q_learner") << name;
+    EXPECT_EQ(c.agent.kind, AgentKind::kRnn) << name;
+    EXPECT_EQ(c.mixer.name, "qmix") << name;
+    EXPECT_EQ(c.learner.optimizer, OptimizerKind::kRmsProp) << name;
+    EXPECT_EQ(c.learner.lr, 5e-4) << name;
+    EXPECT_EQ(c.learner.buffer_size, 5000) << name;
+    EXPECT_EQ(c.learner.target_update_interval_episodes, 200) << name;
+    EXPECT_EQ(c.exploration.epsilon_anneal_t_env, 50000) << name;
+    EXPECT_TRUE(c.learner.double_q) << name;
+    const Json json = RunConfigToJson(c);
+    EXPECT_EQ(json["mixer"]["qmix"]["hypernet_layers"].number(), 2) << name;
+    EXPECT_EQ(json["learner"]["wqmix"]["central_embed_dim"].number(), 256) << name;
+    EXPECT_EQ(json["learner"]["wqmix"]["central_hidden_dim"].number(), 64) << name;
+    EXPECT_TRUE(json["learner"]["qtran"].is_null()) << name;  // another algorithm's section
+  }
+  const RunConfig ow = *PresetConfig("ow_qmix", ""), cw = *PresetConfig("cw_qmix", "");
+  EXPECT_EQ(ow.learner.wqmix.weighting, WqmixWeighting::kOptimistic);
+  EXPECT_EQ(ow.learner.wqmix.alpha, 0.5);
+  EXPECT_EQ(cw.learner.wqmix.weighting, WqmixWeighting::kCentral);
+  EXPECT_EQ(cw.learner.wqmix.alpha, 0.75);
+  EXPECT_EQ(RunConfigToJson(ow)["learner"]["wqmix"]["weighting"].string(),
+            "WQMIX_WEIGHTING_OPTIMISTIC");
+  const RunConfig q = *PresetConfig("qtran", "combat/corridor");
+  EXPECT_EQ(q.learner.name, "qtran_learner");
+  EXPECT_EQ(q.mixer.name, "none");
+  EXPECT_EQ(q.agent.kind, AgentKind::kRnn);
+  EXPECT_EQ(q.learner.optimizer, OptimizerKind::kRmsProp);
+  EXPECT_EQ(q.exploration.epsilon_anneal_t_env, 500000);  // the paper's corridor schedule
+  const Json json = RunConfigToJson(q);
+  EXPECT_EQ(json["learner"]["qtran"]["lambda_opt"].number(), 1.0);
+  EXPECT_EQ(json["learner"]["qtran"]["lambda_nopt"].number(), 0.1);
+  EXPECT_EQ(json["learner"]["qtran"]["embed_dim"].number(), 64);
+  EXPECT_EQ(json["learner"]["qtran"]["network_size"].string(), "QTRAN_NETWORK_SIZE_SMALL");
+  EXPECT_TRUE(json["learner"]["wqmix"].is_null());
+  // The Q-learner's configs hold neither section (config.json files as before).
+  const Json qmix = RunConfigToJson(*PresetConfig("qmix", "combat/3m"));
+  EXPECT_TRUE(qmix["learner"]["wqmix"].is_null() && qmix["learner"]["qtran"].is_null());
+}
+
+TEST(RunConfigTest, AlgorithmSectionsRoundTripThroughPathsAndJson) {
+  RunConfig c = *PresetConfig("cw_qmix", "combat/3m");
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "learner.wqmix.alpha=0.1").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "learner.wqmix.weighting=optimistic").ok());
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "learner.wqmix.central_embed_dim=32").ok());
+  EXPECT_EQ(c.learner.wqmix.alpha, 0.1);
+  EXPECT_EQ(c.learner.wqmix.weighting, WqmixWeighting::kOptimistic);
+  const absl::Status bad = ApplyRunConfigOverride(&c, "learner.wqmix.weighting=hysteretic");
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("WQMIX_WEIGHTING_CENTRAL"), std::string::npos) << bad;
+  RunConfig back;
+  ASSERT_TRUE(ApplyRunConfigJson(&back, RunConfigToJson(c)).ok());
+  EXPECT_EQ(RunConfigToJson(back).Dump(), RunConfigToJson(c).Dump());
+  EXPECT_EQ(back.learner.wqmix.central_embed_dim, 32);
+  RunConfig q = *PresetConfig("qtran", "combat/3m");
+  ASSERT_TRUE(ApplyRunConfigJson(&q, *Json::Parse(R"({"learner": {"qtran": {
+      "lambda_nopt": 1, "network_size": "QTRAN_NETWORK_SIZE_BIG"}}})"))
+                  .ok());
+  EXPECT_EQ(q.learner.qtran.lambda_nopt, 1.0);
+  EXPECT_EQ(q.learner.qtran.network_size, QtranNetworkSize::kBig);
+  const std::vector<std::string> paths = RunConfigFieldPaths();
+  for (const char* path : {"learner.wqmix.alpha", "learner.qtran.lambda_opt"}) {
+    EXPECT_NE(std::find(paths.begin(), paths.end(), path), paths.end()) << path;
   }
 }
 

@@ -115,13 +115,12 @@ TEST(RunTest, TrainsToTMaxWithTheMetricsSchema) {
 
 // The bit-exact continuation of design section 6: with the replay buffer in the checkpoint, a run
 // restored from a checkpoint produces exactly the learner losses of the run that never stopped.
-void ExpectRestoredRunIsBitIdentical(int learner_threads) {
-  RunConfig c = SmallConfig(1400);
+// Every logged value is compared but the wall-clock speeds.
+void ExpectRestoredRunIsBitIdentical(RunConfig c, const std::string& preset,
+                                     const std::string& tag) {
   c.checkpoint.include_replay = true;
-  c.learner.threads = learner_threads;
-  const std::string tag = std::to_string(learner_threads);
   const std::string dir_a = TempDir("exact_a" + tag), dir_b = TempDir("exact_b" + tag);
-  auto a = Run::Create("a", c, dir_a, "qmix_cadp");
+  auto a = Run::Create("a", c, dir_a, preset);
   ASSERT_TRUE(a.ok()) << a.status();
   ASSERT_TRUE((*a)->Start().ok());
   ASSERT_TRUE((*a)->Wait(absl::Minutes(5)));
@@ -145,28 +144,78 @@ void ExpectRestoredRunIsBitIdentical(int learner_threads) {
   const std::vector<Json> ma = (*a)->Metrics(restore_t + 1), mb = (*b)->Metrics(restore_t + 1);
   ASSERT_EQ(ma.size(), mb.size());
   ASSERT_GT(ma.size(), 10u);
-  int compared = 0;
+  int compared = 0, learner_records = 0;
   for (size_t i = 0; i < ma.size(); ++i) {
     EXPECT_EQ(ma[i]["t_env"].number(), mb[i]["t_env"].number());
-    for (const char* key :
-         {"td_loss", "pruning_loss", "grad_norm", "q_taken_mean", "target_mean", "self_confidence",
-          "train_return_mean", "test_c_return_mean", "test_d_return_mean"}) {
-      if (ma[i][key].is_null()) continue;
-      EXPECT_EQ(ma[i][key].number(), mb[i][key].number())
+    ASSERT_EQ(ma[i].members().size(), mb[i].members().size())
+        << "at t_env " << ma[i]["t_env"].number();
+    for (const auto& [key, value] : ma[i].members()) {
+      if (key == "env_steps_per_s" || key == "learner_steps_per_s" ||
+          value.type() != Json::Type::kNumber) {
+        continue;
+      }
+      EXPECT_EQ(value.number(), mb[i][key].number())
           << key << " at t_env " << ma[i]["t_env"].number();
       ++compared;
     }
+    if (!ma[i]["grad_norm"].is_null()) ++learner_records;
   }
   EXPECT_GT(compared, 50);
+  EXPECT_GT(learner_records, 5);
 }
 
 TEST(RunTest, RestoredFromACheckpointWithReplayIsBitIdentical) {
-  ExpectRestoredRunIsBitIdentical(1);
+  ExpectRestoredRunIsBitIdentical(SmallConfig(1400), "qmix_cadp", "1");
 }
 
 // The same with the learner step on two threads (learner.threads = 2; shards of the batch).
 TEST(RunTest, TwoLearnerThreadsRestoredFromACheckpointAreBitIdentical) {
-  ExpectRestoredRunIsBitIdentical(2);
+  RunConfig c = SmallConfig(1400);
+  c.learner.threads = 2;
+  ExpectRestoredRunIsBitIdentical(c, "qmix_cadp", "2");
+}
+
+// The other value-decomposition presets at the same small sizes: each trains to t_max with its own
+// loss terms in metrics.jsonl, and continues bit-exactly from a checkpoint.
+TEST(RunTest, WeightedQmixAndQtranTrainLogTheirLossesAndRestoreBitIdentically) {
+  for (const char* preset : {"ow_qmix", "cw_qmix", "qtran"}) {
+    SCOPED_TRACE(preset);
+    RunConfig c = SmallConfig(1400);
+    RunConfig p = *PresetConfig(preset, "combat/3m");
+    c.agent.kind = p.agent.kind;
+    c.mixer = p.mixer;
+    c.mixer.Set("qmix", "embed_dim", 8);
+    c.learner.name = p.learner.name;
+    c.learner.optimizer = p.learner.optimizer;
+    c.learner.wqmix = p.learner.wqmix;
+    c.learner.wqmix.central_embed_dim = 16;
+    c.learner.wqmix.central_hidden_dim = 8;
+    c.learner.qtran = p.learner.qtran;
+    c.learner.qtran.embed_dim = 8;
+    ExpectRestoredRunIsBitIdentical(c, preset, preset);
+    auto run = Run::Open(
+        "a", (fs::path(::testing::TempDir()) / (std::string("cadp_run_test_exact_a") + preset))
+                 .string());
+    ASSERT_TRUE(run.ok()) << run.status();
+    const std::vector<std::string> keys =
+        std::string(preset) == "qtran"
+            ? std::vector<std::string>{"loss",      "td_loss",      "opt_loss",    "nopt_loss",
+                                       "grad_norm", "q_taken_mean", "target_mean", "v_mean"}
+            : std::vector<std::string>{"loss",        "qmix_loss",    "central_loss",
+                                       "grad_norm",   "q_taken_mean", "central_q_taken_mean",
+                                       "target_mean", "weight_mean"};
+    bool saw_learner = false, saw_test = false;
+    for (const Json& r : (*run)->Metrics()) {
+      EXPECT_TRUE(r["pruning_loss"].is_null() && r["self_confidence"].is_null());
+      if (!r["grad_norm"].is_null()) {
+        saw_learner = true;
+        for (const std::string& key : keys) EXPECT_FALSE(r[key].is_null()) << key;
+      }
+      saw_test = saw_test || !r["test_battle_won_mean"].is_null();
+    }
+    EXPECT_TRUE(saw_learner);
+    EXPECT_TRUE(saw_test);
+  }
 }
 
 // learner.threads 0 is resolved when the run is created (to the learner thread cap) and stored

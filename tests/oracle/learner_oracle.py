@@ -6,7 +6,10 @@ and confidence matrices (both advice paths, centralized and decentralized), and 
 set-ups (CADP-QMIX; with PyMARL2 hypernetworks; with TD(lambda) targets; without double Q;
 CADP-QPLEX as the CADP authors' dmaq_qatten; CADP-QPLEX as the QPLEX paper's general DMAQer with
 deep advantage hypernetworks) one learner loss (TD loss + pruning_weight * pruning loss, + QPLEX's
-attention regularizer) and its gradient with respect to every agent and mixer parameter. The
+attention regularizer) and its gradient with respect to every agent and mixer parameter; then the
+same for the other value-decomposition learners: OW-QMIX and CW-QMIX (oxwhirl/wqmix's
+max_q_learner: the weighted QMIX loss and Q-hat*'s loss) and QTRAN-base (PyMARL's qtran_learner:
+L_td, L_opt, L_nopt; with and without double Q, small and big networks). The
 target networks are perturbed copies of the online ones, so the test sees which network each part
 of the target reads. The networks are written here from the CADP authors' and PyMARL's equations
 (cadp-reference.md sections 1-4) the way PyMARL runs them: one time step at a time over
@@ -94,10 +97,11 @@ put("batch.terminated", terminated)
 put("batch.filled", filled)
 
 
-def agent_inputs():
+def agent_inputs(acts=None):
     """[B, T+1, N, O + A + N]: obs, previous action one-hot (zeros at t = 0), agent id."""
+    acts = actions if acts is None else acts
     last = torch.zeros(B, T + 1, N, A)
-    last[:, 1:] = F.one_hot(actions, A).double()
+    last[:, 1:] = F.one_hot(acts, A).double()
     ids = torch.eye(N).expand(B, T + 1, N, N)
     return torch.cat([obs, last, ids], dim=-1)
 
@@ -292,6 +296,77 @@ class QplexGeneralMixer(nn.Module):
         return q_tot.view(bs, -1, 1), None
 
 
+class RnnAgent(nn.Module):
+    """PyMARL's RNNAgent: fc1-ReLU-GRUCell-fc2 (the agent of QTRAN and Weighted QMIX, and
+    wqmix's central_rnn agent)."""
+
+    def __init__(self, hidden):
+        super().__init__()
+        self.hidden = hidden
+        self.fc1 = nn.Linear(D_IN, hidden)
+        self.rnn = nn.GRUCell(hidden, hidden)
+        self.fc2 = nn.Linear(hidden, A)
+
+    def forward(self, x, h):  # x [b, n, d], h [b*n, H]
+        b, n, d = x.shape
+        h = self.rnn(F.relu(self.fc1(x.reshape(-1, d))), h)
+        return self.fc2(h).view(b, n, A), h
+
+
+def rnn_unroll(agent, acts=None):
+    """Q-values [B, T+1, N, A] and the GRU state after each step [B, T+1, N, H]."""
+    x = agent_inputs(acts)
+    h = torch.zeros(B * N, agent.hidden)
+    qs, hs = [], []
+    for t in range(T + 1):
+        q, h = agent(x[:, t], h)
+        qs.append(q)
+        hs.append(h.view(B, N, -1))
+    return torch.stack(qs, dim=1), torch.stack(hs, dim=1)
+
+
+class CentralFF(nn.Module):
+    """Weighted QMIX's unrestricted Q-hat* mixer (wqmix's central_mixer ff): an MLP of
+    [state, per-agent utilities] plus V(state), no hypernetworks and no abs."""
+
+    def __init__(self, embed):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(S + N, embed), nn.ReLU(), nn.Linear(embed, embed),
+                                 nn.ReLU(), nn.Linear(embed, embed), nn.ReLU(),
+                                 nn.Linear(embed, 1))
+        self.V = nn.Sequential(nn.Linear(S, embed), nn.ReLU(), nn.Linear(embed, 1))
+
+    def forward(self, qs, states):  # [b, t, N], [b, t, S] -> [b, t, 1]
+        bs = qs.shape[0]
+        s = states.reshape(-1, S)
+        return (self.net(torch.cat([s, qs.reshape(-1, N)], dim=1)) + self.V(s)).view(bs, -1, 1)
+
+
+class QtranBase(nn.Module):
+    """QTRAN-base's joint network as PyMARL's qtran_base / qtran_paper: per-agent encodings of
+    [GRU state, action one-hot] summed over agents, Q_jt over [state, sum], V_jt over the state."""
+
+    def __init__(self, embed, hidden, big=False):
+        super().__init__()
+        def mlp(d_in):
+            layers = [nn.Linear(d_in, embed), nn.ReLU(), nn.Linear(embed, embed), nn.ReLU()]
+            if big:
+                layers += [nn.Linear(embed, embed), nn.ReLU()]
+            return nn.Sequential(*layers, nn.Linear(embed, 1))
+        self.Q = mlp(S + hidden + A)
+        self.V = mlp(S)
+        d = hidden + A
+        self.action_encoding = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, d))
+
+    def forward(self, states, hidden, onehot):  # [b, t, S], [b, t, N, H], [b, t, N, A]
+        rows = states.shape[0] * states.shape[1]
+        enc = self.action_encoding(torch.cat([hidden.reshape(rows, N, -1),
+                                              onehot.reshape(rows, N, A)], dim=2)
+                                   .reshape(rows * N, -1)).reshape(rows, N, -1).sum(dim=1)
+        s = states.reshape(rows, S)
+        return self.Q(torch.cat([s, enc], dim=1)), self.V(s)  # [rows, 1] each
+
+
 def perturbed_copy(module, scale=0.3):
     """The target network: a copy of the online one moved off it, so that a learner reading the
     wrong network (an online argmax taken from the target, a target value from the online net)
@@ -364,6 +439,165 @@ def learner_loss(agent, mixer, target_agent, target_mixer, normalization, td_lam
     return loss, td_loss, pruning
 
 
+def loss_mask():
+    mask = filled.clone()
+    mask[:, 1:] = mask[:, 1:] * (1 - terminated[:, :-1])
+    return mask
+
+
+def max_q_loss(nets, optimistic, alpha, qmix_coef, central_coef, acts):
+    """oxwhirl/wqmix's max_q_learner loss (double Q, 1-step targets): Q_tot regressed with
+    weights w onto y from the target Q-hat* at the QMIX agents' greedy actions, Q-hat* onto y."""
+    agent, mixer, central_agent, central_mixer, target_central_agent, target_central_mixer = nets
+    mac_out, _ = rnn_unroll(agent, acts)
+    chosen = torch.gather(mac_out[:, :-1], 3, acts.unsqueeze(3)).squeeze(3)
+    detached = mac_out.clone().detach()
+    detached[avail == 0] = -9999999
+    cur_max = detached.max(dim=3, keepdim=True)[1]  # [B, T+1, N, 1]
+    central_out, _ = rnn_unroll(central_agent, acts)
+    central_chosen = torch.gather(central_out[:, :-1], 3, acts.unsqueeze(3)).squeeze(3)
+    with torch.no_grad():
+        target_central_out, _ = rnn_unroll(target_central_agent, acts)
+        target_central_out[avail == 0] = -9999999
+        target_max = torch.gather(target_central_out, 3, cur_max).squeeze(3)  # [B, T+1, N]
+        target_next = target_central_mixer(target_max[:, 1:], state[:, 1:])
+        max_action_qtot = target_central_mixer(target_max[:, :-1], state[:, :-1])
+    q_tot, _ = mixer(chosen, state[:, :-1])
+    y = reward.unsqueeze(2) + GAMMA * (1 - terminated.unsqueeze(2)) * target_next
+    mask = loss_mask().unsqueeze(2)
+    td = q_tot - y.detach()
+    central_q = central_mixer(central_chosen, state[:, :-1])
+    central_loss = (((central_q - y.detach()) * mask) ** 2).sum() / mask.sum()
+    ws = torch.ones_like(td) * alpha
+    is_max = (acts == cur_max[:, :-1].squeeze(3)).min(dim=2)[0].unsqueeze(2)  # [B, T, 1]
+    larger = y > max_action_qtot
+    if optimistic:
+        ws = torch.where(td < 0, torch.ones_like(td), ws)
+    else:
+        ws = torch.where(is_max | larger, torch.ones_like(td), ws)
+    qmix_loss = (ws.detach() * (td * mask) ** 2).sum() / mask.sum()
+    loss = qmix_coef * qmix_loss + central_coef * central_loss
+    valid = mask.bool()
+    return loss, qmix_loss, central_loss, ws[valid], is_max[valid], larger[valid], td[valid]
+
+
+def qtran_loss(nets, double_q, lambda_opt, lambda_nopt):
+    """PyMARL's qtran_learner loss (qtran_base, qtran_paper): L_td + lambda_opt L_opt +
+    lambda_nopt L_nopt."""
+    agent, mixer, target_agent, target_mixer = nets
+    mac_out, hidden = rnn_unroll(agent)
+    with torch.no_grad():
+        target_out, target_hidden = rnn_unroll(target_agent)
+    chosen = torch.gather(mac_out[:, :-1], 3, actions.unsqueeze(3)).squeeze(3)
+    target_out[avail == 0] = -9999999
+    maxs = mac_out.clone()
+    maxs[avail == 0] = -9999999
+    target_max_actions = target_out.max(dim=3, keepdim=True)[1]
+    max_q, max_actions = maxs.max(dim=3, keepdim=True)
+    q_jt, v = mixer(state[:, :-1], hidden[:, :-1], F.one_hot(actions, A).double())
+    next_actions = max_actions if double_q else target_max_actions
+    next_onehot = torch.zeros(B, T + 1, N, A).scatter(3, next_actions, 1)
+    with torch.no_grad():
+        target_q_jt, _ = target_mixer(state[:, 1:], target_hidden[:, 1:], next_onehot[:, 1:])
+    y = reward.reshape(-1, 1) + GAMMA * (1 - terminated.reshape(-1, 1)) * target_q_jt
+    m = loss_mask().reshape(-1, 1)
+    td_loss = (((q_jt - y.detach()) * m) ** 2).sum() / m.sum()
+    greedy_onehot = torch.zeros(B, T + 1, N, A).scatter(3, max_actions, 1)
+    max_q_jt, _ = mixer(state[:, :-1], hidden[:, :-1], greedy_onehot[:, :-1])
+    opt = max_q[:, :-1].sum(dim=2).reshape(-1, 1) - max_q_jt.detach() + v
+    opt_loss = ((opt * m) ** 2).sum() / m.sum()
+    nopt = chosen.sum(dim=2).reshape(-1, 1) - q_jt.detach() + v
+    nopt_loss = ((nopt.clamp(max=0) * m) ** 2).sum() / m.sum()
+    loss = td_loss + lambda_opt * opt_loss + lambda_nopt * nopt_loss
+    return loss, td_loss, opt_loss, nopt_loss, nopt[m.bool()]
+
+
+def put_modules(key, modules):
+    for prefix, module in modules:
+        for name, p in module.state_dict().items():
+            put(f"{key}.{prefix}.{name}", p)
+
+
+def put_grads(key, modules):
+    for prefix, module in modules:
+        for name, p in module.named_parameters():
+            put(f"{key}.grad.{prefix}.{name}", p.grad)
+
+
+def check(condition, what):
+    """The fixture must exercise every branch its C++ test relies on."""
+    if not condition:
+        sys.stderr.write(f"learner_oracle.py: the fixture does not exercise {what}\n")
+        sys.exit(3)
+
+
+def weighted_qmix_cases():
+    """OW-QMIX and CW-QMIX (QMIX with PyMARL2 hypernetworks embed 6 / 5; central agent 6 wide,
+    central mixer 7 wide), with loss coefficients other than 1 so that each term's weight is
+    checked. CW's batch takes the online QMIX agents' greedy joint action at the last valid step
+    of each episode, so that the u = u-hat branch of its weights is exercised."""
+    for key, optimistic, alpha, qmix_coef, central_coef in (("ow_qmix", True, 0.3, 0.7, 1.3),
+                                                            ("cw_qmix", False, 0.2, 1.2, 0.8)):
+        agent, mixer = RnnAgent(H), QMixer(6, 2, 5)
+        central_agent, central_mixer = RnnAgent(6), CentralFF(7)
+        target_central_agent = perturbed_copy(central_agent)
+        target_central_mixer = perturbed_copy(central_mixer)
+        acts = actions.clone()
+        if not optimistic:
+            with torch.no_grad():
+                q, _ = rnn_unroll(agent, acts)
+                q[avail == 0] = -9999999
+                greedy = q.max(dim=3)[1]
+            for b in range(B):
+                acts[b, lengths[b] - 1] = greedy[b, lengths[b] - 1]
+        nets = (agent, mixer, central_agent, central_mixer, target_central_agent,
+                target_central_mixer)
+        loss, qmix_loss, central_loss, ws, is_max, larger, td = max_q_loss(
+            nets, optimistic, alpha, qmix_coef, central_coef, acts)
+        check((ws == 1).any() and (ws == alpha).any(), f"{key}: both weights")
+        if optimistic:
+            check((td < 0).any() and (td > 0).any(), f"{key}: both signs of the TD error")
+        else:
+            check((is_max & ~larger).any(), f"{key}: a greedy joint action with y below Q-hat*")
+            check((larger & ~is_max).any(), f"{key}: a target above Q-hat*(u-hat)")
+        online = (("agent", agent), ("mixer", mixer), ("central_agent", central_agent),
+                  ("central_mixer", central_mixer))
+        put_modules(key, online + (("target.central_agent", target_central_agent),
+                                   ("target.central_mixer", target_central_mixer)))
+        put(f"{key}.batch.actions", acts.double().reshape(-1, N))
+        loss.backward()
+        put(f"{key}.loss", loss)
+        put(f"{key}.qmix_loss", qmix_loss)
+        put(f"{key}.central_loss", central_loss)
+        put(f"{key}.weight_mean", ws.mean())
+        put_grads(key, online)
+
+
+def qtran_cases():
+    """QTRAN-base with double Q (small network, embed 6) and without (big network), lambdas other
+    than PyMARL's 1 and 0.1 so that each term's weight is checked."""
+    for key, double_q, big, lambda_opt, lambda_nopt in (("qtran", True, False, 0.8, 0.3),
+                                                        ("qtran_single_q", False, True, 1.0, 0.1)):
+        agent, mixer = RnnAgent(H), QtranBase(6, H, big)
+        # V's last bias moves the L_nopt gap to a median of zero (halfway between the two middle
+        # values, so that none sits on the clamp's kink), so that both of its branches count.
+        with torch.no_grad():
+            gap = qtran_loss((agent, mixer, agent, mixer), double_q, 1.0, 1.0)[-1].sort()[0]
+            mixer.V[-1].bias -= 0.5 * (gap[(len(gap) - 1) // 2] + gap[len(gap) // 2])
+        target_agent, target_mixer = perturbed_copy(agent), perturbed_copy(mixer)
+        loss, td_loss, opt_loss, nopt_loss, nopt = qtran_loss(
+            (agent, mixer, target_agent, target_mixer), double_q, lambda_opt, lambda_nopt)
+        check((nopt < 0).any() and (nopt > 0).any(), f"{key}: both signs of the L_nopt gap")
+        online = (("agent", agent), ("mixer", mixer))
+        put_modules(key, online + (("target.agent", target_agent), ("target.mixer", target_mixer)))
+        loss.backward()
+        put(f"{key}.loss", loss)
+        put(f"{key}.td_loss", td_loss)
+        put(f"{key}.opt_loss", opt_loss)
+        put(f"{key}.nopt_loss", nopt_loss)
+        put_grads(key, online)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", required=True)
@@ -407,6 +641,9 @@ def main():
         for prefix, module in (("agent", agent), ("mixer", mixer)):
             for name, p in module.named_parameters():
                 put(f"{key}.grad.{prefix}.{name}", p.grad)
+
+    weighted_qmix_cases()
+    qtran_cases()
 
     # The fixture may run before anything else has made the build's oracle folder.
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -228,6 +228,24 @@ def test_seeds_first_orders_the_runs_seed_by_seed():
     assert order == [("vdn", 1), ("qmix", 1), ("vdn", 2), ("qmix", 2)]
 
 
+def test_the_report_names_each_method_by_its_algorithm_or_mixer():
+    """Report rows group runs by method: the mixer names the q_learner's (QMIX, VDN, QPLEX, IQL),
+    the algorithm the others' (QTRAN, and Weighted QMIX by its weighting), whatever mixer they
+    hold, as in the config.json files the presets write."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("campaign_module", CAMPAIGN)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    name = module.backbone_name
+    assert name({"mixer": {"name": "qmix"}, "learner": {"name": "q_learner"}}) == "QMIX"
+    assert name({"mixer": {"kind": "MIXER_KIND_VDN"}, "learner": {}}) == "VDN"  # before issue 9
+    assert name({"mixer": {"name": "qmix"}, "learner": {
+        "name": "max_q_learner", "wqmix": {"weighting": "WQMIX_WEIGHTING_OPTIMISTIC"}}}) == "OW-QMIX"
+    assert name({"mixer": {"name": "qmix"}, "learner": {
+        "name": "max_q_learner", "wqmix": {"weighting": "WQMIX_WEIGHTING_CENTRAL"}}}) == "CW-QMIX"
+    assert name({"mixer": {"name": "none"}, "learner": {"name": "qtran_learner"}}) == "QTRAN"
+
+
 def test_a_resume_keeps_the_manifest_order_and_finishes_started_runs_first(tmp_path):
     """campaign.json stores its runs under sorted keys; a resume must still run seed by seed
     (not alphabetically), and first the runs that were paused with a checkpoint on disk."""

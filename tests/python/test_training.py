@@ -63,7 +63,8 @@ def trained(tmp_path_factory):
 def test_presets_are_listed(trained):
     _, client, _ = trained
     names = [p["name"] for p in client.presets()]
-    for name in ("qmix_cadp", "vdn_cadp", "qplex_cadp", "qmix", "vdn", "qplex", "iql"):
+    for name in ("qmix_cadp", "vdn_cadp", "qplex_cadp", "qmix", "vdn", "qplex", "iql", "ow_qmix",
+                 "cw_qmix", "qtran"):
         assert name in names
     qmix_cadp = next(p for p in client.presets() if p["name"] == "qmix_cadp")
     assert qmix_cadp["config"]["agent"]["kind"] == "AGENT_KIND_CADP"
@@ -214,6 +215,46 @@ def test_exported_policy_matches_the_server(trained, tmp_path):
     for t in range(len(obs_seq)):
         qa, qb = a.q_values(obs_seq[t]), b.q_values(perturbed[t])
         np.testing.assert_array_equal(qa[0, 1:], qb[0, 1:])
+
+
+# Issue 14: the other value-decomposition baselines run through the same service: each trains,
+# logs its own loss terms by name, acts and exports its per-agent Q network (what executes).
+LOSS_TERMS = {"ow_qmix": {"loss", "qmix_loss", "central_loss", "weight_mean"},
+              "cw_qmix": {"loss", "qmix_loss", "central_loss", "weight_mean"},
+              "qtran": {"loss", "td_loss", "opt_loss", "nopt_loss", "v_mean"}}
+
+
+@pytest.mark.parametrize("preset", sorted(LOSS_TERMS))
+def test_weighted_qmix_and_qtran_train_act_and_export(trained, preset, tmp_path):
+    _, client, _ = trained
+    overrides = tiny(t_max=1500, learner__wqmix__central_embed_dim=16,
+                     learner__wqmix__central_hidden_dim=8, learner__qtran__embed_dim=8)
+    if preset == "qtran":
+        overrides = {k: v for k, v in overrides.items() if not k.startswith("learner.wqmix.")}
+    else:
+        overrides = {k: v for k, v in overrides.items() if not k.startswith("learner.qtran.")}
+    run = client.create_run(preset, "combat/3m", overrides=overrides, start=True)
+    info = run.wait(timeout=300)
+    assert info["state"] == "COMPLETED", info
+    config = run.config()
+    assert config["learner"]["name"] == ("qtran_learner" if preset == "qtran" else "max_q_learner")
+    section = "qtran" if preset == "qtran" else "wqmix"
+    assert section in config["learner"] and len(config["learner"]) > 1
+    metrics = run.metrics()
+    keys = set().union(*metrics)
+    assert LOSS_TERMS[preset] <= keys, keys
+    assert "test_battle_won_mean" in keys and "pruning_loss" not in keys
+    with client.create_environments("combat/3m", seed=5) as envs:
+        envs.reset()
+        r = run.act(envs, mode="d", q_values=True)
+        assert r.actions.shape == (1, 3) and r.q_values.shape == (1, 3, 9)
+    path = run.export(str(tmp_path / ("%s.npz" % preset)))
+    policy = DecentralizedPolicy(path)
+    assert policy.layout["agent_kind"] == "rnn" and policy.n_agents == 3
+    obs = np.random.default_rng(2).uniform(-1, 1, size=(1, 3, 30)).astype(np.float32)
+    policy.reset(1)
+    served = run.act_session("export-" + preset, obs, reset=True, q_values=True)
+    np.testing.assert_allclose(policy.q_values(obs), served.q_values, rtol=1e-4, atol=1e-5)
 
 
 def test_a_shortened_run_gets_the_preset_schedule_in_proportion(trained):
