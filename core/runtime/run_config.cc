@@ -534,6 +534,12 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
                                           4096},
                                std::tuple{"learner.batch_size", c.learner.batch_size, 4096},
                                std::tuple{"learner.buffer_size", c.learner.buffer_size, 1000000},
+                               std::tuple{"learner.wqmix.central_embed_dim",
+                                          c.learner.wqmix.central_embed_dim, 4096},
+                               std::tuple{"learner.wqmix.central_hidden_dim",
+                                          c.learner.wqmix.central_hidden_dim, 4096},
+                               std::tuple{"learner.qtran.embed_dim", c.learner.qtran.embed_dim,
+                                          4096},
                                std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes,
                                           100000}}) {
     if (v > most) return bad(path, absl::StrCat("must be at most ", most, ", got ", v));

@@ -64,6 +64,9 @@ TEST(RunConfigTest, SizesHaveUpperBounds) {
                              std::pair{"mixer.qmix.embed_dim", "5000"},
                              std::pair{"learner.batch_size", "5000"},
                              std::pair{"learner.buffer_size", "2000000000"},
+                             std::pair{"learner.wqmix.central_embed_dim", "2000000000"},
+                             std::pair{"learner.wqmix.central_hidden_dim", "5000"},
+                             std::pair{"learner.qtran.embed_dim", "5000"},
                              std::pair{"evaluation.test_episodes", "1000000"}}) {
     auto c = PresetConfig("qmix_cadp", "combat/3m");
     ASSERT_TRUE(c.ok());

@@ -41,7 +41,9 @@ CONFIG_PATHS = ["agent.attention_heads", "agent.hidden_dim", "checkpoint.keep",
                 "evaluation.test_episodes", "learner.batch_size", "learner.buffer_size",
                 "learner.td_lambda", "mixer.qmix.embed_dim", "mixer.qplex.num_kernel",
                 "runner.parallel_envs", "log_interval_t_env", "env_options.episode_limit",
-                "env_options.sight_range", "learner.lr", "pruning.alpha"]
+                "env_options.sight_range", "learner.lr", "pruning.alpha",
+                "learner.wqmix.alpha", "learner.wqmix.central_embed_dim",
+                "learner.qtran.lambda_nopt", "learner.qtran.embed_dim"]
 CONFIG_VALUES = ["0", "-1", "1", "3", "100000", "2000000000", "9223372036854775807", "1e300",
                  "nan", "inf", "", "abc"]
 
@@ -212,7 +214,8 @@ class Fuzzer:
         overrides = dict(TINY)
         for _ in range(rng.choice([1, 2])):
             overrides[rng.choice(CONFIG_PATHS)] = rng.choice(CONFIG_VALUES)
-        req = T.CreateRunRequest(preset=rng.choice(["qmix_cadp", "qplex_cadp", "iql", "vdn"]),
+        req = T.CreateRunRequest(preset=rng.choice(["qmix_cadp", "qplex_cadp", "iql", "vdn",
+                                                    "cw_qmix", "qtran"]),
                                  overrides=overrides)
         req.config.scenario = rng.choice(["combat/3m", "combat/corridor", "matrix/penalty"])
         created = self.call(self.training, "CreateRun", req)
