@@ -1,16 +1,12 @@
 #include "core/nn/serialize.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
-#include <cerrno>
-#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "core/util/file_io.h"
 #include "core/util/logging.h"
 #include "core/util/status_macros.h"
 
@@ -127,9 +123,12 @@ absl::Status TensorArchive::GetMatrix(absl::string_view name, const std::vector<
     return absl::InvalidArgumentError(absl::StrCat("tensor ", name, " holds integers"));
   }
   const size_t count = e.data.size() / ElementSize(e.dtype);
-  if (static_cast<Index>(count) != rows * cols) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tensor ", name, " has ", count, " elements, expected ", rows * cols));
+  // Divides rather than multiplies: rows * cols of a caller's dimensions may overflow.
+  if (rows < 0 || cols < 0 ||
+      (cols == 0 ? count != 0 : (static_cast<Index>(count) % cols != 0 ||
+                                 static_cast<Index>(count) / cols != rows))) {
+    return absl::InvalidArgumentError(absl::StrCat("tensor ", name, " has ", count,
+                                                   " elements, expected ", rows, " x ", cols));
   }
   out->resize(rows, cols);
   if (e.dtype == DType::kFloat32) {
@@ -198,6 +197,8 @@ std::string TensorArchive::Serialize() const {
   return out;
 }
 
+uint64_t TensorArchive::Checksum(absl::string_view bytes) { return Fnv1a64(bytes); }
+
 absl::StatusOr<TensorArchive> TensorArchive::Parse(absl::string_view bytes) {
   if (bytes.size() < sizeof(kMagic) + 4 + 8 + 8 ||
       std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
@@ -259,30 +260,7 @@ absl::StatusOr<TensorArchive> TensorArchive::Parse(absl::string_view bytes) {
 }
 
 absl::Status TensorArchive::WriteFile(const std::string& path) const {
-  const std::string bytes = Serialize();
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    return absl::InternalError(absl::StrCat("open ", tmp, ": ", std::strerror(errno)));
-  }
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const int err = errno;
-      ::close(fd);
-      return absl::InternalError(absl::StrCat("write ", tmp, ": ", std::strerror(err)));
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    return absl::InternalError(absl::StrCat("fsync ", tmp, ": ", std::strerror(errno)));
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    return absl::InternalError(absl::StrCat("rename to ", path, ": ", std::strerror(errno)));
-  }
-  return absl::OkStatus();
+  return WriteFileAtomically(path, Serialize(), /*sync=*/true);
 }
 
 absl::StatusOr<TensorArchive> TensorArchive::ReadFile(const std::string& path) {
