@@ -92,6 +92,37 @@ function(cadp_test)
   cadp_label_discovered_tests(${T_NAME} ${T_LABELS})
 endfunction()
 
+# cadp_oracle_test(NAME name SOURCES ... LIBS ... LABELS layer ...): a PyTorch oracle test. A CTest
+# fixture, <name>_oracle_fixture, runs tests/oracle/<name>_oracle.py (Debian's python3-torch) into
+# the build directory first; the test binary <name>_oracle_test reads it (its path, the script and
+# the Python in CADP_<NAME>_ORACLE_FIXTURE, _SCRIPT and _PYTHON). Without torch the fixture and the
+# tests fail; they never skip.
+set(CADP_ORACLE_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with torch for the oracles")
+function(cadp_oracle_test)
+  cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
+  string(TOUPPER ${T_NAME} upper)
+  set(script ${PROJECT_SOURCE_DIR}/tests/oracle/${T_NAME}_oracle.py)
+  set(fixture ${CMAKE_BINARY_DIR}/oracle/${T_NAME}_oracle.txt)
+  add_test(NAME ${T_NAME}_oracle_fixture
+           COMMAND ${CADP_ORACLE_PYTHON} ${script} --out ${fixture})
+  list(APPEND T_LABELS oracle unit)
+  set_tests_properties(${T_NAME}_oracle_fixture PROPERTIES FIXTURES_SETUP ${T_NAME}_oracle
+                       LABELS "${T_LABELS}")
+  set(target ${T_NAME}_oracle_test)
+  add_executable(${target} ${T_SOURCES})
+  set_target_properties(${target} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  target_link_libraries(${target} PRIVATE ${T_LIBS} GTest::gtest_main)
+  target_compile_definitions(${target} PRIVATE
+      CADP_${upper}_ORACLE_FIXTURE="${fixture}"
+      CADP_${upper}_ORACLE_SCRIPT="${script}"
+      CADP_${upper}_ORACLE_PYTHON="${CADP_ORACLE_PYTHON}")
+  cadp_warnings(${target})
+  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60
+                       PROPERTIES FIXTURES_REQUIRED ${T_NAME}_oracle)
+  list(REMOVE_ITEM T_LABELS unit)
+  cadp_label_discovered_tests(${target} ${T_LABELS})
+endfunction()
+
 add_subdirectory(core)
 add_subdirectory(protos)
 add_subdirectory(server)

@@ -12,6 +12,15 @@
 //      advice path kRecurrent (the paper's equations, Algorithms 1-2):
 //        e = ReLU(fc1 x); m = ReLU(fc2 z); h = GRUCell([e; m], h); Q = fc_last.2 ReLU(fc_last.0 h)
 //
+// With AgentConfig::architecture kMappo (marlbenchmark/on-policy's R_Actor, baselines-vd-pg 1.3):
+//   f = LN(ReLU(fc2.0 LN(ReLU(fc1.0 LN_feature(x)))))          (the MLPBase, layer_N = 1)
+//   h = GRU(f, h); f = LN_rnn(h)                               (recurrent only; h is carried raw)
+//   kRnn:  logits = act(f)
+//   kCadp: a = ReLU(fc1 z), z the advice of the raw input x (as above; v_i when decentralized);
+//          logits = act(fc2 [f; a])                           (the authors' CADP-PG actor, 4.4)
+// Orthogonal init as on-policy: gain sqrt(2) on the base, 1 on the GRU, head_gain on act, zero
+// biases; the CADP layers (att, fc1, fc2) keep PyTorch's default. The output `q` holds logits.
+//
 // Input x_i = [o_i | one-hot of agent i's previous action (zeros at t = 0) | one-hot of i], the
 // last two present when AgentConfig::input_last_action / input_agent_id are set (PyMARL's
 // BasicMAC._build_inputs order).
@@ -21,8 +30,10 @@
 // (after the recurrence) the fusion and the Q head run once over all rows (design section 7).
 //
 // Parameter names are the PyTorch state_dict names of the authors' ATTRNNAgent (fc1.weight,
-// rnn.weight_ih, att.toqueries.weight, fc_inter.0.weight, fc_last.2.bias, ...) and of PyMARL's
-// RNNAgent (fc1, rnn, fc2); docs/export.md lists them all.
+// rnn.weight_ih, att.toqueries.weight, fc_inter.0.weight, fc_last.2.bias, ...), of PyMARL's
+// RNNAgent (fc1, rnn, fc2) and of on-policy's R_Actor (base.feature_norm, base.mlp.fc1.0,
+// rnn.rnn.weight_ih_l0, rnn.norm, act.action_out.linear, and the CADP-PG att, fc1, fc2);
+// docs/export.md lists them all.
 //
 // Not thread-safe (a learner owns it); acting uses an immutable Policy snapshot (policy.h).
 //
@@ -77,12 +88,39 @@ template <typename T>
 void BuildStepInputs(const AgentInputLayout& layout, const float* obs, const int32_t* last_actions,
                      int envs, nn::Matrix<T>* x);
 
+// on-policy's MLPBase with layer_N = 1: feature LayerNorm, then two blocks of Linear, ReLU,
+// LayerNorm (hidden Linear layers orthogonal with gain sqrt(2), zero bias). Shared by the MAPPO
+// actor and critic. Names: feature_norm, mlp.fc1.0, mlp.fc1.2, mlp.fc2.0.0, mlp.fc2.0.2.
+template <typename T>
+class MlpBase : public nn::Module<T> {
+ public:
+  MlpBase(nn::Index in, nn::Index hidden, Rng* rng);
+  nn::Var<T> Forward(nn::Tape<T>& tape, nn::Var<T> x);
+  void AppendParameters(absl::string_view prefix, nn::ParameterList<T>* out) override;
+
+ private:
+  nn::LayerNorm<T> feature_norm_;
+  nn::Linear<T> fc1_;
+  nn::LayerNorm<T> norm1_;
+  nn::Linear<T> fc2_;
+  nn::LayerNorm<T> norm2_;
+};
+
+// on-policy's RNNLayer parameters (one layer): a GRU (orthogonal weights, gain 1, zero biases)
+// named like torch.nn.GRU (rnn.weight_ih_l0, ...), appended under `prefix`.
+template <typename T>
+void AppendTorchGruParameters(absl::string_view prefix, nn::GRUCell<T>* gru,
+                              nn::ParameterList<T>* out);
+template <typename T>
+void InitOrthogonalGru(nn::GRUCell<T>* gru, Rng* rng);
+
 template <typename T>
 class AgentNetwork : public nn::Module<T> {
  public:
   struct Output {
     nn::Var<T> q;           // [steps*E*N, A]
-    nn::Var<T> hidden;      // [steps*E*N, H], the hidden state after each step
+    nn::Var<T> hidden;      // [steps*E*N, H], the hidden state after each step (invalid for a
+                            // non-recurrent MAPPO actor)
     nn::Var<T> confidence;  // [steps*E*K*N, N] (centralized CADP only; invalid otherwise)
   };
 
@@ -101,14 +139,22 @@ class AgentNetwork : public nn::Module<T> {
   const AgentInputLayout& layout() const { return layout_; }
   int hidden_size() const { return config_.hidden_dim; }
   bool has_attention() const { return config_.kind == AgentKind::kCadp; }
+  bool is_mappo() const { return config_.architecture == AgentArchitecture::kMappo; }
 
   // The authors' state_dict order: fc1, rnn, att, fc2, fc_inter, fc_last (kHead); fc1, rnn, att,
-  // fc2, fc_last (kRecurrent); fc1, rnn, fc2 (kRnn).
+  // fc2, fc_last (kRecurrent); fc1, rnn, fc2 (kRnn); base, rnn, att, fc1, fc2, act (kMappo).
   void AppendParameters(absl::string_view prefix, nn::ParameterList<T>* out) override;
 
  private:
+  Output ForwardMappo(nn::Tape<T>& tape, nn::Var<T> x, nn::Var<T> h0, nn::Index steps,
+                      ExecutionMode mode, const nn::Matrix<T>* key_mask);
+
   AgentConfig config_;
   AgentInputLayout layout_;
+  // kMappo: on-policy's MLPBase, the GRU's output norm and the action head.
+  std::unique_ptr<MlpBase<T>> base_;
+  std::unique_ptr<nn::LayerNorm<T>> rnn_norm_;
+  std::unique_ptr<nn::Linear<T>> act_;
   std::unique_ptr<nn::Linear<T>> fc1_;
   std::unique_ptr<nn::GRUCell<T>> rnn_;
   std::unique_ptr<nn::MultiHeadSelfAttention<T>> att_;
@@ -118,6 +164,8 @@ class AgentNetwork : public nn::Module<T> {
   std::unique_ptr<nn::Linear<T>> fc_last2_;
 };
 
+extern template class MlpBase<float>;
+extern template class MlpBase<double>;
 extern template class AgentNetwork<float>;
 extern template class AgentNetwork<double>;
 

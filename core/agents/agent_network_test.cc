@@ -154,12 +154,63 @@ TEST(AgentNetworkTest, GradientsMatchFiniteDifferences) {
 
 // Decentralization is real: perturbing agent j's observations over a whole episode leaves agent
 // i's decentralized Q-values bit-identical and changes its centralized ones.
+AgentConfig CadpMappo(bool recurrent, int hidden = 64) {
+  AgentConfig c = Cadp(AdvicePath::kHead, hidden);
+  c.architecture = AgentArchitecture::kMappo;
+  c.recurrent = recurrent;
+  return c;
+}
+
+TEST(AgentNetworkTest, MappoActorsHaveOnPolicysAndTheAuthorsNames) {
+  Rng rng(1);
+  AgentConfig plain = CadpMappo(/*recurrent=*/true);
+  plain.kind = AgentKind::kRnn;
+  AgentNetwork<float> rmappo(plain, 5, 12, 55, &rng);
+  const std::vector<std::string> base = {
+      "base.feature_norm.weight", "base.feature_norm.bias", "base.mlp.fc1.0.weight",
+      "base.mlp.fc1.0.bias",      "base.mlp.fc1.2.weight",  "base.mlp.fc1.2.bias",
+      "base.mlp.fc2.0.0.weight",  "base.mlp.fc2.0.0.bias",  "base.mlp.fc2.0.2.weight",
+      "base.mlp.fc2.0.2.bias"};
+  const std::vector<std::string> rnn = {"rnn.rnn.weight_ih_l0", "rnn.rnn.weight_hh_l0",
+                                        "rnn.rnn.bias_ih_l0",   "rnn.rnn.bias_hh_l0",
+                                        "rnn.norm.weight",      "rnn.norm.bias"};
+  const std::vector<std::string> act = {"act.action_out.linear.weight",
+                                        "act.action_out.linear.bias"};
+  const std::vector<std::string> advice = {"att.toqueries.weight", "att.tokeys.weight",
+                                           "att.tovalues.weight",  "fc1.weight",
+                                           "fc1.bias",             "fc2.weight",
+                                           "fc2.bias"};
+  auto join = [](std::initializer_list<std::vector<std::string>> parts) {
+    std::vector<std::string> out;
+    for (const auto& p : parts) out.insert(out.end(), p.begin(), p.end());
+    return out;
+  };
+  EXPECT_EQ(Names(rmappo), join({base, rnn, act}));
+  // Input 72 (obs 55, last action 12, id 5): 2*72 + (72*64+64) + 2*64 + (64*64+64) + 2*64
+  // + 2*(3*64*64 + 3*64) + 2*64 + (64*12+12).
+  EXPECT_EQ(Count(rmappo), 144 + 4672 + 128 + 4160 + 128 + 24960 + 128 + 780);
+  AgentNetwork<float> cadp_mlp(CadpMappo(/*recurrent=*/false), 5, 12, 55, &rng);
+  EXPECT_EQ(Names(cadp_mlp), join({base, advice, act}));
+  // The head: orthogonal with on-policy's gain 0.01 and a zero bias.
+  auto params = cadp_mlp.NamedParameters();
+  const auto& head = params[params.size() - 2].param->value;
+  const MatrixF gram = head * head.transpose();  // [12, 12]: rows orthonormal * gain^2
+  EXPECT_NEAR(gram(0, 0), 1e-4, 1e-6);
+  EXPECT_NEAR(gram(0, 1), 0.0, 1e-6);
+  EXPECT_EQ(params.back().param->value.cwiseAbs().maxCoeff(), 0.0f);
+}
+
 TEST(DecentralizationTest, PerturbingAgentJLeavesAgentIsDecentralizedQBitIdentical) {
-  for (AdvicePath path : {AdvicePath::kHead, AdvicePath::kRecurrent}) {
+  const int N = 4, A = 5, O = 6, steps = 10, H = 16;
+  for (AgentConfig config : {Cadp(AdvicePath::kHead, H, 2, 8), Cadp(AdvicePath::kRecurrent, H, 2, 8),
+                             CadpMappo(true, H), CadpMappo(false, H)}) {
     Rng rng(11);
-    const int N = 4, A = 5, O = 6, steps = 10, H = 16;
     const int i = 1, j = 3;
-    AgentNetwork<float> net(Cadp(path, H, 2, 8), N, A, O, &rng);
+    if (config.architecture == AgentArchitecture::kMappo) {
+      config.attention_heads = 2;
+      config.attention_embed_dim = 8;
+    }
+    AgentNetwork<float> net(config, N, A, O, &rng);
     EpisodeBatch b;
     b.batch_size = 1;
     b.max_t = steps - 1;

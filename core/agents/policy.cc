@@ -40,6 +40,30 @@ void ReluInPlace(MatrixF* m) { *m = m->cwiseMax(0.0f); }
 
 }  // namespace
 
+// PyTorch's LayerNorm over each row (biased variance, eps 1e-5, elementwise affine).
+void Policy::LayerNormRows(const MatrixF& in, const Layer& norm, MatrixF* out) {
+  constexpr float kEps = 1e-5f;
+  out->resize(in.rows(), in.cols());
+  const Index F = in.cols();
+  for (Index r = 0; r < in.rows(); ++r) {
+    const float* x = in.data() + r * F;
+    float* y = out->data() + r * F;
+    double mean = 0, var = 0;
+    for (Index c = 0; c < F; ++c) mean += x[c];
+    mean /= F;
+    for (Index c = 0; c < F; ++c) var += (x[c] - mean) * (x[c] - mean);
+    var /= F;
+    const float inv = static_cast<float>(1.0 / std::sqrt(var + kEps));
+    for (Index c = 0; c < F; ++c) {
+      y[c] = (x[c] - static_cast<float>(mean)) * inv * norm.weight(0, c) + norm.bias(0, c);
+    }
+  }
+}
+
+namespace {
+
+}  // namespace
+
 Policy::Policy(const AgentConfig& config, const AgentInputLayout& layout,
                std::vector<NamedTensor> tensors, ActionOutput output)
     : config_(config), layout_(layout), tensors_(std::move(tensors)), output_(output) {}
@@ -115,14 +139,29 @@ absl::Status Policy::Bind() {
     matrix(prefix + ".weight", &l->weight);
     matrix(prefix + ".bias", &l->bias);
   };
-  layer("fc1", &fc1_);
-  layer("fc2", &fc2_);
-  layer("fc_inter.0", &fc_inter_);
-  layer("fc_last.0", &fc_last0_);
-  layer("fc_last.2", &fc_last2_);
   layer("att.toqueries", &toq_);
   layer("att.tokeys", &tok_);
   layer("att.tovalues", &tov_);
+  layer("fc1", &fc1_);
+  layer("fc2", &fc2_);
+  if (config_.architecture == AgentArchitecture::kMappo) {
+    layer("base.feature_norm", &feature_norm_);
+    layer("base.mlp.fc1.0", &base_fc1_);
+    layer("base.mlp.fc1.2", &base_norm1_);
+    layer("base.mlp.fc2.0.0", &base_fc2_);
+    layer("base.mlp.fc2.0.2", &base_norm2_);
+    layer("rnn.norm", &rnn_norm_);
+    layer("act.action_out.linear", &act_);
+    if (config_.recurrent &&
+        (!matrix("rnn.rnn.weight_ih_l0", &w_ih_) || !matrix("rnn.rnn.weight_hh_l0", &w_hh_) ||
+         !matrix("rnn.rnn.bias_ih_l0", &b_ih_) || !matrix("rnn.rnn.bias_hh_l0", &b_hh_))) {
+      return absl::InvalidArgumentError("policy: missing GRU tensors");
+    }
+    return absl::OkStatus();
+  }
+  layer("fc_inter.0", &fc_inter_);
+  layer("fc_last.0", &fc_last0_);
+  layer("fc_last.2", &fc_last2_);
   if (!matrix("rnn.weight_ih", &w_ih_) || !matrix("rnn.weight_hh", &w_hh_) ||
       !matrix("rnn.bias_ih", &b_ih_) || !matrix("rnn.bias_hh", &b_hh_)) {
     return absl::InvalidArgumentError("policy: missing GRU tensors");
@@ -176,67 +215,18 @@ absl::Status Policy::Step(ExecutionMode mode, absl::Span<const float> obs,
 
   Workspace& ws = ThreadWorkspace();
   BuildStepInputs(layout_, obs.data(), last_actions.data(), E, &ws.x);
+  if (config_.architecture == AgentArchitecture::kMappo) {
+    StepMappo(E, centralized, mask_dead, avail_actions, hidden_in, hidden_out, q_out,
+              confidence_out);
+    return absl::OkStatus();
+  }
   Dense(ws.x, fc1_.weight, fc1_.bias, &ws.e);
   ReluInPlace(&ws.e);
 
-  // Advice (CADP): z = sum_j c_ij v_j (centralized) or v_i (decentralized).
+  // Advice (CADP): z = sum_j c_ij v_j (centralized) or v_i (decentralized), m = ReLU(fc2 z).
   if (has_attention()) {
-    const int D = config_.attention_embed_dim, W = K * D;
-    Dense(ws.x, tov_.weight, tov_.bias, &ws.v);
-    if (centralized) {
-      Dense(ws.x, toq_.weight, toq_.bias, &ws.q);
-      Dense(ws.x, tok_.weight, tok_.bias, &ws.k);
-      ws.z.setZero(rows, W);
-      ws.logits.resize(N);
-      if (mask_dead) {
-        ws.alive.resize(rows);
-        for (size_t r = 0; r < rows; ++r) ws.alive[r] = !IsDeadAgent(&avail_actions[r * A], A);
-      }
-      const float scale = 1.0f / std::sqrt(static_cast<float>(D));
-      for (int g = 0; g < E; ++g) {
-        for (int h = 0; h < K; ++h) {
-          for (int i = 0; i < N; ++i) {
-            const float* qi = ws.q.data() + (static_cast<Index>(g) * N + i) * W + h * D;
-            float max = -std::numeric_limits<float>::infinity();
-            for (int j = 0; j < N; ++j) {
-              const bool keep = !mask_dead || i == j || ws.alive[g * N + j];
-              float s = -std::numeric_limits<float>::infinity();
-              if (keep) {
-                const float* kj = ws.k.data() + (static_cast<Index>(g) * N + j) * W + h * D;
-                s = 0;
-                for (int d = 0; d < D; ++d) s += qi[d] * kj[d];
-                s *= scale;
-              }
-              ws.logits[j] = s;
-              max = std::max(max, s);
-            }
-            float total = 0;
-            for (int j = 0; j < N; ++j) {
-              ws.logits[j] = std::exp(ws.logits[j] - max);
-              total += ws.logits[j];
-            }
-            float* zi = ws.z.data() + (static_cast<Index>(g) * N + i) * W + h * D;
-            for (int j = 0; j < N; ++j) {
-              const float c = ws.logits[j] / total;
-              if (!confidence_out.empty()) {
-                confidence_out[((static_cast<size_t>(g) * K + h) * N + i) * N + j] = c;
-              }
-              const float* vj = ws.v.data() + (static_cast<Index>(g) * N + j) * W + h * D;
-              for (int d = 0; d < D; ++d) zi[d] += c * vj[d];
-            }
-          }
-        }
-      }
-      Dense(ws.z, fc2_.weight, fc2_.bias, &ws.m);
-    } else {
-      if (!confidence_out.empty()) {
-        for (size_t k = 0; k < confidence_out.size(); ++k) {
-          const size_t j = k % N, i = (k / N) % N;
-          confidence_out[k] = i == j ? 1.0f : 0.0f;
-        }
-      }
-      Dense(ws.v, fc2_.weight, fc2_.bias, &ws.m);
-    }
+    ComputeAdvice(E, centralized, mask_dead, avail_actions, confidence_out);
+    Dense(centralized ? ws.z : ws.v, fc2_.weight, fc2_.bias, &ws.m);
     ReluInPlace(&ws.m);
   }
 
@@ -248,21 +238,7 @@ absl::Status Policy::Step(ExecutionMode mode, absl::Span<const float> obs,
     ws.cat.rightCols(H) = ws.m;
     gru_in = &ws.cat;
   }
-  Dense(*gru_in, w_ih_, b_ih_, &ws.gi);
-  const auto h_prev = nn::AsMatrix(hidden_in.data(), rows, H);
-  ws.gh.resize(rows, 3 * H);
-  nn::Gemm<float>(false, true, rows, 3 * H, H, h_prev.data(), H, w_hh_.data(), w_hh_.cols(), 0.0f,
-                  ws.gh.data(), 3 * H);
-  ws.gh.rowwise() += b_hh_.row(0);
-  ws.h.resize(rows, H);
-  for (size_t r = 0; r < rows; ++r) {
-    for (int c = 0; c < H; ++c) {
-      const float rg = 1.0f / (1.0f + std::exp(-(ws.gi(r, c) + ws.gh(r, c))));
-      const float zg = 1.0f / (1.0f + std::exp(-(ws.gi(r, H + c) + ws.gh(r, H + c))));
-      const float ng = std::tanh(ws.gi(r, 2 * H + c) + rg * ws.gh(r, 2 * H + c));
-      ws.h(r, c) = ng + zg * (h_prev(r, c) - ng);
-    }
-  }
+  GruStep(*gru_in, hidden_in, H);
 
   // Q head.
   if (!has_attention()) {
@@ -284,6 +260,127 @@ absl::Status Policy::Step(ExecutionMode mode, absl::Span<const float> obs,
   std::copy(ws.out.data(), ws.out.data() + rows * A, q_out.data());
   std::copy(ws.h.data(), ws.h.data() + rows * H, hidden_out.data());
   return absl::OkStatus();
+}
+
+void Policy::GruStep(const MatrixF& in, absl::Span<const float> hidden_in, int H) const {
+  // PyTorch's GRUCell, gates r, z, n.
+  Workspace& ws = ThreadWorkspace();
+  const Index rows = in.rows();
+  Dense(in, w_ih_, b_ih_, &ws.gi);
+  const auto h_prev = nn::AsMatrix(hidden_in.data(), rows, H);
+  ws.gh.resize(rows, 3 * H);
+  nn::Gemm<float>(false, true, rows, 3 * H, H, h_prev.data(), H, w_hh_.data(), w_hh_.cols(), 0.0f,
+                  ws.gh.data(), 3 * H);
+  ws.gh.rowwise() += b_hh_.row(0);
+  ws.h.resize(rows, H);
+  for (Index r = 0; r < rows; ++r) {
+    for (int c = 0; c < H; ++c) {
+      const float rg = 1.0f / (1.0f + std::exp(-(ws.gi(r, c) + ws.gh(r, c))));
+      const float zg = 1.0f / (1.0f + std::exp(-(ws.gi(r, H + c) + ws.gh(r, H + c))));
+      const float ng = std::tanh(ws.gi(r, 2 * H + c) + rg * ws.gh(r, 2 * H + c));
+      ws.h(r, c) = ng + zg * (h_prev(r, c) - ng);
+    }
+  }
+}
+
+void Policy::ComputeAdvice(int E, bool centralized, bool mask_dead,
+                           absl::Span<const uint8_t> avail_actions,
+                           absl::Span<float> confidence_out) const {
+  Workspace& ws = ThreadWorkspace();
+  const int N = layout_.n_agents, A = layout_.n_actions, K = config_.attention_heads;
+  const size_t rows = static_cast<size_t>(E) * N;
+  const int D = config_.attention_embed_dim, W = K * D;
+  Dense(ws.x, tov_.weight, tov_.bias, &ws.v);
+  if (!centralized) {
+    if (!confidence_out.empty()) {
+      for (size_t k = 0; k < confidence_out.size(); ++k) {
+        const size_t j = k % N, i = (k / N) % N;
+        confidence_out[k] = i == j ? 1.0f : 0.0f;
+      }
+    }
+    return;
+  }
+  Dense(ws.x, toq_.weight, toq_.bias, &ws.q);
+  Dense(ws.x, tok_.weight, tok_.bias, &ws.k);
+  ws.z.setZero(rows, W);
+  ws.logits.resize(N);
+  if (mask_dead) {
+    ws.alive.resize(rows);
+    for (size_t r = 0; r < rows; ++r) ws.alive[r] = !IsDeadAgent(&avail_actions[r * A], A);
+  }
+  const float scale = 1.0f / std::sqrt(static_cast<float>(D));
+  for (int g = 0; g < E; ++g) {
+    for (int h = 0; h < K; ++h) {
+      for (int i = 0; i < N; ++i) {
+        const float* qi = ws.q.data() + (static_cast<Index>(g) * N + i) * W + h * D;
+        float max = -std::numeric_limits<float>::infinity();
+        for (int j = 0; j < N; ++j) {
+          const bool keep = !mask_dead || i == j || ws.alive[g * N + j];
+          float s = -std::numeric_limits<float>::infinity();
+          if (keep) {
+            const float* kj = ws.k.data() + (static_cast<Index>(g) * N + j) * W + h * D;
+            s = 0;
+            for (int d = 0; d < D; ++d) s += qi[d] * kj[d];
+            s *= scale;
+          }
+          ws.logits[j] = s;
+          max = std::max(max, s);
+        }
+        float total = 0;
+        for (int j = 0; j < N; ++j) {
+          ws.logits[j] = std::exp(ws.logits[j] - max);
+          total += ws.logits[j];
+        }
+        float* zi = ws.z.data() + (static_cast<Index>(g) * N + i) * W + h * D;
+        for (int j = 0; j < N; ++j) {
+          const float c = ws.logits[j] / total;
+          if (!confidence_out.empty()) {
+            confidence_out[((static_cast<size_t>(g) * K + h) * N + i) * N + j] = c;
+          }
+          const float* vj = ws.v.data() + (static_cast<Index>(g) * N + j) * W + h * D;
+          for (int d = 0; d < D; ++d) zi[d] += c * vj[d];
+        }
+      }
+    }
+  }
+}
+
+void Policy::StepMappo(int E, bool centralized, bool mask_dead,
+                       absl::Span<const uint8_t> avail_actions, absl::Span<const float> hidden_in,
+                       absl::Span<float> hidden_out, absl::Span<float> logits_out,
+                       absl::Span<float> confidence_out) const {
+  Workspace& ws = ThreadWorkspace();
+  const int A = layout_.n_actions, H = config_.hidden_dim;
+  const size_t rows = static_cast<size_t>(E) * layout_.n_agents;
+  // on-policy's MLPBase: feature norm, then (Linear, ReLU, LayerNorm) twice.
+  LayerNormRows(ws.x, feature_norm_, &ws.e);
+  Dense(ws.e, base_fc1_.weight, base_fc1_.bias, &ws.u);
+  ReluInPlace(&ws.u);
+  LayerNormRows(ws.u, base_norm1_, &ws.e);
+  Dense(ws.e, base_fc2_.weight, base_fc2_.bias, &ws.u);
+  ReluInPlace(&ws.u);
+  LayerNormRows(ws.u, base_norm2_, &ws.e);
+  const MatrixF* f = &ws.e;
+  if (config_.recurrent) {
+    GruStep(ws.e, hidden_in, H);
+    LayerNormRows(ws.h, rnn_norm_, &ws.u2);
+    f = &ws.u2;
+    std::copy(ws.h.data(), ws.h.data() + rows * H, hidden_out.data());
+  } else {
+    std::fill(hidden_out.begin(), hidden_out.end(), 0.0f);
+  }
+  if (has_attention()) {
+    ComputeAdvice(E, centralized, mask_dead, avail_actions, confidence_out);
+    Dense(centralized ? ws.z : ws.v, fc1_.weight, fc1_.bias, &ws.m);
+    ReluInPlace(&ws.m);
+    ws.cat.resize(rows, 2 * H);
+    ws.cat.leftCols(H) = *f;
+    ws.cat.rightCols(H) = ws.m;
+    Dense(ws.cat, fc2_.weight, fc2_.bias, &ws.u);
+    f = &ws.u;
+  }
+  Dense(*f, act_.weight, act_.bias, &ws.out);
+  std::copy(ws.out.data(), ws.out.data() + rows * A, logits_out.data());
 }
 
 std::vector<NamedTensor> Policy::ExportDecentralized() const {

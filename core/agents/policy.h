@@ -106,12 +106,24 @@ class Policy {
   Policy(const AgentConfig& config, const AgentInputLayout& layout,
          std::vector<NamedTensor> tensors, ActionOutput output);
   absl::Status Bind();
+  // Parts of Step on the thread's workspace (policy.cc): the GRU step from ws.x-sized input to
+  // ws.h, the advice of ws.x into ws.z (centralized) or ws.v, and the MAPPO actor's whole step.
+  void GruStep(const nn::MatrixF& in, absl::Span<const float> hidden_in, int H) const;
+  void ComputeAdvice(int E, bool centralized, bool mask_dead,
+                     absl::Span<const uint8_t> avail_actions,
+                     absl::Span<float> confidence_out) const;
+  void StepMappo(int E, bool centralized, bool mask_dead, absl::Span<const uint8_t> avail_actions,
+                 absl::Span<const float> hidden_in, absl::Span<float> hidden_out,
+                 absl::Span<float> logits_out, absl::Span<float> confidence_out) const;
+  static void LayerNormRows(const nn::MatrixF& in, const Layer& norm, nn::MatrixF* out);
 
   AgentConfig config_;
   AgentInputLayout layout_;
   std::vector<NamedTensor> tensors_;
   ActionOutput output_ = ActionOutput::kValues;
   Layer fc1_, fc2_, fc_inter_, fc_last0_, fc_last2_, toq_, tok_, tov_;
+  // kMappo: the base's norms (weight [1, F]) and Linears, the GRU output norm, the action head.
+  Layer feature_norm_, base_fc1_, base_norm1_, base_fc2_, base_norm2_, rnn_norm_, act_;
   nn::MatrixF w_ih_, w_hh_, b_ih_, b_hh_;
 };
 

@@ -123,6 +123,9 @@ struct AlgorithmType {
   // Every member has a default, so a registration names only what it has.
   std::string name = {};  // learner.name: "q_learner"
   std::string description = {};
+  // The agent architectures it trains (the value-based learners read Q-values off PyMARL's
+  // networks; a policy-gradient learner reads logits off MAPPO's).
+  std::vector<AgentArchitecture> architectures = {AgentArchitecture::kPymarl};
   // Checks beyond RunConfig's own (INVALID_ARGUMENT naming the field); may be empty.
   std::function<absl::Status(const AlgorithmSetup&)> validate = {};
   std::function<absl::StatusOr<std::unique_ptr<Algorithm>>(const AlgorithmSetup&)> create = {};

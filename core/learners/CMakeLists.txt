@@ -20,27 +20,10 @@ if(CADP_BUILD_TESTS)
             LABELS learners learning)
 endif()
 
-# The PyTorch oracle for the agent, the mixers and the learner loss: a CTest fixture runs
-# tests/oracle/learner_oracle.py (Debian's python3-torch) into the build directory first; without
-# torch the fixture and the tests fail (they do not skip).
+# The PyTorch oracles (cadp_oracle_test): the PyMARL and CADP agents, the mixers and each
+# value-based learner's loss (tests/oracle/learner_oracle.py); MAPPO's actors (rMAPPO, CADP-PG)
+# and critic (tests/oracle/mappo_oracle.py).
 if(CADP_BUILD_TESTS)
-  set(LEARNER_ORACLE_SCRIPT ${PROJECT_SOURCE_DIR}/tests/oracle/learner_oracle.py)
-  set(LEARNER_ORACLE_FIXTURE ${CMAKE_BINARY_DIR}/oracle/learner_oracle.txt)
-  add_test(NAME learner_oracle_fixture
-           COMMAND ${CADP_ORACLE_PYTHON} ${LEARNER_ORACLE_SCRIPT} --out ${LEARNER_ORACLE_FIXTURE})
-  set_tests_properties(learner_oracle_fixture PROPERTIES FIXTURES_SETUP learner_oracle
-                       LABELS "learners;oracle;unit")
-  add_executable(learner_oracle_test learner_oracle_test.cc)
-  set_target_properties(learner_oracle_test PROPERTIES RUNTIME_OUTPUT_DIRECTORY
-                        ${CMAKE_BINARY_DIR}/tests)
-  target_link_libraries(learner_oracle_test PRIVATE cadp_learners GTest::gtest_main)
-  target_compile_definitions(learner_oracle_test PRIVATE
-      CADP_LEARNER_ORACLE_FIXTURE="${LEARNER_ORACLE_FIXTURE}"
-      CADP_LEARNER_ORACLE_SCRIPT="${LEARNER_ORACLE_SCRIPT}"
-      CADP_LEARNER_ORACLE_PYTHON="${CADP_ORACLE_PYTHON}")
-  cadp_warnings(learner_oracle_test)
-  gtest_discover_tests(learner_oracle_test DISCOVERY_TIMEOUT 60
-                       PROPERTIES FIXTURES_REQUIRED learner_oracle)
-  cadp_label_discovered_tests(learner_oracle_test learners oracle)
+  cadp_oracle_test(NAME learner SOURCES learner_oracle_test.cc LIBS cadp_learners LABELS learners)
+  cadp_oracle_test(NAME mappo SOURCES mappo_oracle_test.cc LIBS cadp_learners LABELS learners)
 endif()
-

@@ -18,6 +18,7 @@
 #include "core/learners/max_q_learner.h"
 #include "core/learners/q_learner.h"
 #include "core/learners/qtran_learner.h"
+#include "core/nn/oracle_fixture.h"
 
 #ifndef CADP_LEARNER_ORACLE_FIXTURE
 #error "CADP_LEARNER_ORACLE_FIXTURE must name the fixture file"
@@ -31,62 +32,19 @@ using nn::MatrixD;
 
 constexpr int kB = 3, kT = 4, kN = 3, kA = 4, kO = 5, kS = 8, kK = 2;
 
-std::map<std::string, MatrixD> ReadFixture(std::string* error) {
-  std::map<std::string, MatrixD> out;
-  const std::string path = CADP_LEARNER_ORACLE_FIXTURE;
-  if (!std::ifstream(path).good()) {
-    const std::string cmd = std::string(CADP_LEARNER_ORACLE_PYTHON) + " " +
-                            CADP_LEARNER_ORACLE_SCRIPT + " --out " + path;
-    if (std::system(cmd.c_str()) != 0) {
-      *error = "the PyTorch oracle failed (is python3-torch installed?): " + cmd;
-      return out;
-    }
-  }
-  std::ifstream in(path);
-  std::string header, values;
-  while (std::getline(in, header) && std::getline(in, values)) {
-    std::istringstream h(header), v(values);
-    std::string word, name;
-    Index rows = 0, cols = 0;
-    h >> word >> name >> rows >> cols;
-    MatrixD m(rows, cols);
-    for (Index k = 0; k < m.size(); ++k) v >> m.data()[k];
-    if (word != "tensor" || !v) {
-      *error = "malformed fixture record " + header;
-      return out;
-    }
-    out[name] = m;
-  }
-  if (out.empty()) *error = "no tensors in " + path;
-  return out;
-}
-
-const std::map<std::string, MatrixD>& Fixture() {
-  static const auto* fixture = [] {
-    std::string error;
-    auto* f = new std::map<std::string, MatrixD>(ReadFixture(&error));
-    if (!error.empty()) ADD_FAILURE() << error;
-    return f;
-  }();
+const nn::OracleFixture& Fixture() {
+  static const auto* fixture = new nn::OracleFixture(
+      CADP_LEARNER_ORACLE_FIXTURE, CADP_LEARNER_ORACLE_PYTHON, CADP_LEARNER_ORACLE_SCRIPT);
   return *fixture;
 }
 
 const MatrixD& At(const std::string& name) {
-  static const MatrixD empty;
-  auto it = Fixture().find(name);
-  if (it == Fixture().end()) {
-    ADD_FAILURE() << "fixture has no tensor " << name;
-    return empty;
-  }
-  return it->second;
+  EXPECT_TRUE(Fixture().error().empty()) << Fixture().error();
+  EXPECT_TRUE(Fixture().Has(name)) << "fixture has no tensor " << name;
+  return Fixture().At(name);
 }
 
-// max |got - want| relative to want's largest magnitude.
-double RelativeError(const MatrixD& got, const MatrixD& want) {
-  if (got.rows() != want.rows() || got.cols() != want.cols()) return 1e30;
-  const double scale = std::max(want.cwiseAbs().maxCoeff(), 1e-300);
-  return (got - want).cwiseAbs().maxCoeff() / scale;
-}
+using nn::RelativeError;
 
 EnvironmentSpec Spec() {
   EnvironmentSpec s;
@@ -118,7 +76,7 @@ EpisodeBatch Batch(const std::string& key = "") {
   copy(At("batch.state"), &b.state);
   copy(At("batch.avail"), &b.avail_actions);
   // A case may take other actions (CW-QMIX's batch holds greedy joint actions).
-  const bool own = !key.empty() && Fixture().count(key + ".batch.actions") > 0;
+  const bool own = !key.empty() && Fixture().Has(key + ".batch.actions");
   copy(At(own ? key + ".batch.actions" : "batch.actions"), &b.actions);
   copy(At("batch.reward"), &b.reward);
   copy(At("batch.terminated"), &b.terminated);

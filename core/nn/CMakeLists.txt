@@ -78,27 +78,7 @@ if(CADP_BUILD_TESTS)
             LABELS nn gradcheck)
 endif()
 
-# The PyTorch oracle: a CTest fixture runs tests/oracle/nn_oracle.py (Debian's python3-torch)
-# into the build directory before the oracle tests; if torch is missing the fixture and the tests
-# fail (they do not skip).
+# The PyTorch oracle of the ops and layers (cadp_oracle_test: tests/oracle/nn_oracle.py).
 if(CADP_BUILD_TESTS)
-  set(CADP_ORACLE_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with torch for the oracles")
-  set(NN_ORACLE_SCRIPT ${PROJECT_SOURCE_DIR}/tests/oracle/nn_oracle.py)
-  set(NN_ORACLE_FIXTURE ${CMAKE_BINARY_DIR}/oracle/nn_oracle.txt)
-  add_test(NAME nn_oracle_fixture
-           COMMAND ${CADP_ORACLE_PYTHON} ${NN_ORACLE_SCRIPT} --out ${NN_ORACLE_FIXTURE})
-  set_tests_properties(nn_oracle_fixture PROPERTIES FIXTURES_SETUP nn_oracle
-                       LABELS "nn;oracle;unit")
-  add_executable(nn_oracle_test oracle_test.cc)
-  set_target_properties(nn_oracle_test PROPERTIES RUNTIME_OUTPUT_DIRECTORY
-                        ${CMAKE_BINARY_DIR}/tests)
-  target_link_libraries(nn_oracle_test PRIVATE cadp_nn GTest::gtest_main)
-  target_compile_definitions(nn_oracle_test PRIVATE
-      CADP_NN_ORACLE_FIXTURE="${NN_ORACLE_FIXTURE}"
-      CADP_NN_ORACLE_SCRIPT="${NN_ORACLE_SCRIPT}"
-      CADP_NN_ORACLE_PYTHON="${CADP_ORACLE_PYTHON}")
-  cadp_warnings(nn_oracle_test)
-  gtest_discover_tests(nn_oracle_test DISCOVERY_TIMEOUT 60
-                       PROPERTIES FIXTURES_REQUIRED nn_oracle)
-  cadp_label_discovered_tests(nn_oracle_test nn oracle)
+  cadp_oracle_test(NAME nn SOURCES oracle_test.cc LIBS cadp_nn LABELS nn)
 endif()

@@ -5,6 +5,7 @@
 #include <functional>
 #include <tuple>
 
+#include "absl/algorithm/container.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
@@ -47,6 +48,9 @@ struct EnumNames {
 
 const EnumNames<AgentKind> kAgentKinds{"AGENT_KIND_",
                                        {{"RNN", AgentKind::kRnn}, {"CADP", AgentKind::kCadp}}};
+const EnumNames<AgentArchitecture> kAgentArchitectures{
+    "AGENT_ARCHITECTURE_",
+    {{"PYMARL", AgentArchitecture::kPymarl}, {"MAPPO", AgentArchitecture::kMappo}}};
 const EnumNames<AdvicePath> kAdvicePaths{
     "ADVICE_PATH_", {{"HEAD", AdvicePath::kHead}, {"RECURRENT", AdvicePath::kRecurrent}}};
 const EnumNames<OptimizerKind> kOptimizers{
@@ -221,6 +225,9 @@ const std::vector<Field>& Fields() {
         BoolField("agent.input_last_action", CADP_M(agent.input_last_action)),
         BoolField("agent.input_agent_id", CADP_M(agent.input_agent_id)),
         BoolField("agent.mask_dead_agents", CADP_M(agent.mask_dead_agents)),
+        EnumField("agent.architecture", kAgentArchitectures, CADP_M(agent.architecture)),
+        BoolField("agent.recurrent", CADP_M(agent.recurrent)),
+        DoubleField("agent.head_gain", CADP_M(agent.head_gain)),
         // The mixer's own fields are the registry's (mixer.<mixer>.<field>, SetRunConfigField).
         RegisteredNameField(
             "mixer.name", "mixer", CADP_M(mixer.name),
@@ -489,6 +496,18 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
   if (FindAlgorithmType(c.learner.name) == nullptr) {
     return bad("learner.name", absl::StrCat("'", c.learner.name, "' is not a registered algorithm (",
                                             KnownAlgorithmNames(), ")"));
+  }
+  if (const AlgorithmType* type = FindAlgorithmType(c.learner.name);
+      absl::c_find(type->architectures, c.agent.architecture) == type->architectures.end()) {
+    return bad("agent.architecture",
+               absl::StrCat(kAgentArchitectures.Name(c.agent.architecture),
+                            " is not an architecture learner '", c.learner.name, "' trains"));
+  }
+  if (!c.agent.recurrent && c.agent.architecture != AgentArchitecture::kMappo) {
+    return bad("agent.recurrent", "can be false only with AGENT_ARCHITECTURE_MAPPO");
+  }
+  if (!(c.agent.head_gain > 0 && c.agent.head_gain <= 100)) {
+    return bad("agent.head_gain", "must be in (0, 100]");
   }
   if (c.learner.lr <= 0) return bad("learner.lr", "must be positive");
   if (c.learner.gamma < 0 || c.learner.gamma > 1) return bad("learner.gamma", "must be in [0, 1]");

@@ -56,6 +56,27 @@ TEST(RunConfigTest, BadOverridesNameTheField) {
   EXPECT_NE(st.message().find("learner.gamma"), std::string::npos);
 }
 
+TEST(RunConfigTest, TheAgentArchitectureMustSuitTheLearner) {
+  RunConfig c;
+  c.scenario = "combat/3m";
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "agent.architecture=AGENT_ARCHITECTURE_MAPPO").ok());
+  EXPECT_EQ(c.agent.architecture, AgentArchitecture::kMappo);
+  absl::Status st = ValidateRunConfig(c);  // q_learner reads Q-values, not a policy's logits
+  EXPECT_NE(st.message().find("agent.architecture"), std::string::npos) << st;
+  EXPECT_NE(st.message().find("q_learner"), std::string::npos) << st;
+  c.agent.architecture = AgentArchitecture::kPymarl;
+  ASSERT_TRUE(ApplyRunConfigOverride(&c, "agent.recurrent=false").ok());
+  st = ValidateRunConfig(c);
+  EXPECT_NE(st.message().find("agent.recurrent"), std::string::npos) << st;
+  c.agent.recurrent = true;
+  c.agent.head_gain = 0;
+  st = ValidateRunConfig(c);
+  EXPECT_NE(st.message().find("agent.head_gain"), std::string::npos) << st;
+  c.agent.head_gain = 0.01;
+  EXPECT_TRUE(ValidateRunConfig(c).ok());
+  EXPECT_EQ(RunConfigToJson(c)["agent"]["architecture"].string(), "AGENT_ARCHITECTURE_PYMARL");
+}
+
 // Sizes have upper bounds, so a typo is an error rather than an allocation of terabytes (it once
 // ended the server with std::bad_alloc).
 TEST(RunConfigTest, SizesHaveUpperBounds) {

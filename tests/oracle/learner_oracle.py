@@ -25,8 +25,9 @@ Usage: learner_oracle.py --out FILE
 import argparse
 import copy
 import math
-import os
 import sys
+
+from fixture_writer import FixtureWriter
 
 try:
     import torch
@@ -44,19 +45,8 @@ B, T, N, A, O, S, UNIT = 3, 4, 3, 4, 5, 8, 2
 H, K, E = 8, 2, 4
 GAMMA, PRUNE_W = 0.99, 0.7
 
-records = []
-
-
-def put(name, t):
-    t = t.detach().to(torch.float64)
-    if t.dim() == 0:
-        t = t.reshape(1, 1)
-    elif t.dim() == 1:
-        t = t.reshape(1, -1)
-    else:
-        t = t.reshape(t.shape[0], -1)
-    records.append(f"tensor {name} {t.shape[0]} {t.shape[1]}\n"
-                   + " ".join(repr(float(v)) for v in t.flatten().tolist()) + "\n")
+fixture = FixtureWriter()
+put = fixture.put
 
 
 def as_float32(t):
@@ -645,10 +635,7 @@ def main():
     weighted_qmix_cases()
     qtran_cases()
 
-    # The fixture may run before anything else has made the build's oracle folder.
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, "w") as f:
-        f.writelines(records)
+    fixture.write(args.out)
 
 
 if __name__ == "__main__":

@@ -13,8 +13,9 @@ Usage: nn_oracle.py --out FILE
 """
 import argparse
 import math
-import os
 import sys
+
+from fixture_writer import FixtureWriter
 
 try:
     import torch
@@ -25,19 +26,8 @@ except ImportError as e:  # Fail loudly: the oracle tests must not pass without 
 torch.set_default_dtype(torch.float64)
 torch.manual_seed(1234)
 
-records = []
-
-
-def put(name, t):
-    t = t.detach().to(torch.float64)
-    if t.dim() == 0:
-        t = t.reshape(1, 1)
-    elif t.dim() == 1:
-        t = t.reshape(1, -1)
-    else:
-        t = t.reshape(t.shape[0], -1)
-    values = " ".join(repr(float(v)) for v in t.flatten().tolist())
-    records.append(f"tensor {name} {t.shape[0]} {t.shape[1]}\n{values}\n")
+fixture = FixtureWriter()
+put = fixture.put
 
 
 def randn(*shape):
@@ -157,12 +147,7 @@ def main():
     optimizer_case("adam", lambda ps: torch.optim.Adam(ps, lr=0.01, betas=(0.9, 0.999),
                                                        eps=1e-8))
     optimizer_case("rmsprop", lambda ps: torch.optim.RMSprop(ps, lr=0.01, alpha=0.99, eps=1e-5))
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    tmp = f"{args.out}.{os.getpid()}.tmp"
-    with open(tmp, "w") as f:
-        f.write(f"# torch {torch.__version__}\n")
-        f.writelines(records)
-    os.replace(tmp, args.out)
+    fixture.write(args.out)
 
 
 if __name__ == "__main__":
