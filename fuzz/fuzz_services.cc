@@ -3,8 +3,8 @@
 // GetAttention, ExportPolicy, Evaluate and RestoreRun reach a trained network), driven through
 // its in-process channel with raw request bytes. Input: up to kMaxCalls calls, each one byte
 // choosing the unary method (of all the services' unary methods, in descriptor order), two bytes
-// of length (little-endian) and the serialized request. WatchRun, the one stream, is left to
-// tests/python/test_fuzz.py.
+// of length (little-endian) and the serialized request. The streams are left to the Python
+// tests: WatchRun to tests/python/test_fuzz.py, HostEnvironments to tests/python/test_hosted.py.
 // Properties: every call finishes within its deadline with a deliberate status: never UNKNOWN,
 // INTERNAL, UNAVAILABLE or DATA_LOSS (test_fuzz.py's bug codes), never a hang; the server shuts
 // down cleanly after each input. A fresh server per input makes every finding reproduce from its

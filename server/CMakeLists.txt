@@ -5,6 +5,7 @@ add_library(cadp_server_lib
   environment_pool.cc
   environment_service.cc
   executor.cc
+  host_stream.cc
   policy_service.cc
   run_manager.cc
   server.cc
@@ -21,6 +22,7 @@ cadp_warnings(cadp-server)
 
 if(CADP_BUILD_TESTS)
   cadp_test(NAME server_test SOURCES auth_test.cc environment_pool_test.cc executor_test.cc
+            host_stream_test.cc
             LIBS cadp_server_lib
             LABELS server)
   # auth_test lists the protos to check that each of their methods has a role.

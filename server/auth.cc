@@ -25,6 +25,7 @@ constexpr MethodRole kMethodRoles[] = {
     {"/cadp.v1.EnvironmentService/GetEnvironmentStats", Role::kRead},
     {"/cadp.v1.EnvironmentService/ListEnvironments", Role::kRead},
     {"/cadp.v1.EnvironmentService/CloseEnvironments", Role::kAdmin},
+    {"/cadp.v1.EnvironmentService/HostEnvironments", Role::kAdmin},
     {"/cadp.v1.PolicyService/Act", Role::kRead},
     {"/cadp.v1.PolicyService/GetAttention", Role::kRead},
     {"/cadp.v1.PolicyService/CloseSession", Role::kRead},

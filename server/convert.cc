@@ -20,6 +20,22 @@ void ToProto(const EnvironmentSpec& spec, v1::EnvironmentSpec* out) {
   out->mutable_action_names()->Assign(spec.action_names.begin(), spec.action_names.end());
 }
 
+EnvironmentSpec FromProto(const v1::EnvironmentSpec& p) {
+  EnvironmentSpec s;
+  s.n_agents = p.n_agents();
+  s.n_actions = p.n_actions();
+  s.obs_size = p.obs_size();
+  s.state_size = p.state_size();
+  s.episode_limit = p.episode_limit();
+  s.unit_dim = p.unit_dim();
+  s.step_info_keys.assign(p.step_info_keys().begin(), p.step_info_keys().end());
+  s.win_key = p.win_key();
+  s.obs_feature_names.assign(p.obs_feature_names().begin(), p.obs_feature_names().end());
+  s.state_feature_names.assign(p.state_feature_names().begin(), p.state_feature_names().end());
+  s.action_names.assign(p.action_names().begin(), p.action_names().end());
+  return s;
+}
+
 void ToProto(const Frame& frame, v1::Frame* out) {
   out->set_episode_step(frame.episode_step);
   out->set_map_width(frame.map_width);

@@ -11,6 +11,8 @@
 namespace cadp {
 
 void ToProto(const EnvironmentSpec& spec, v1::EnvironmentSpec* out);
+// The fields as they are (a host's registration); ValidateHostRegistration checks them.
+EnvironmentSpec FromProto(const v1::EnvironmentSpec& spec);
 void ToProto(const Frame& frame, v1::Frame* out);
 void ToProto(const EnvironmentBatchData& batch, v1::TensorEncoding encoding,
              v1::EnvironmentBatch* out);

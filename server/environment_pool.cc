@@ -193,6 +193,10 @@ absl::StatusOr<EnvironmentBatchData> EnvironmentPool::Reset(absl::Span<const std
     } else {
       h.env->Reset(seeds[i]);
     }
+    if (absl::Status health = h.env->health(); !health.ok()) {  // a hosted env lost its host
+      return absl::Status(health.code(),
+                          absl::StrCat("environment ", h.env_id, ": ", health.message()));
+    }
     h.episode_return = 0;
     h.resets++;
     h.frames.clear();
@@ -224,7 +228,12 @@ absl::StatusOr<EnvironmentBatchData> EnvironmentPool::Step(absl::Span<const std:
   for (size_t i = 0; i < handles.size(); ++i) {
     EnvironmentHandle& h = *handles[i];
     h.mu.AssertHeld();
-    ASSIGN_OR_RETURN(StepResult r, h.env->Step(actions.subspan(i * n, n)));
+    absl::StatusOr<StepResult> stepped = h.env->Step(actions.subspan(i * n, n));
+    if (!stepped.ok()) {  // a hosted env's fault; built-in ones passed CheckActions
+      return absl::Status(stepped.status().code(), absl::StrCat("environment ", h.env_id, ": ",
+                                                                stepped.status().message()));
+    }
+    const StepResult& r = *stepped;
     h.counters.steps++;
     h.episode_return += r.reward;
     if (r.terminated || r.truncated) {

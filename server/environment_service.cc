@@ -9,6 +9,7 @@
 #include "server/convert.h"
 #include "server/grpc_status.h"
 #include "server/handler.h"
+#include "server/host_stream.h"
 
 namespace cadp {
 namespace {
@@ -25,11 +26,15 @@ grpc::ServerUnaryReactor* EnvironmentServiceImpl::ListScenarios(
   return Handle(ctx, draining_, [&]() -> absl::Status {
     for (const ScenarioInfo& info : cadp::ListScenarios()) {
       if (!absl::StartsWith(info.name, request->prefix())) continue;
-      ASSIGN_OR_RETURN(auto env, MakeEnvironment(info.name, EnvironmentOptions(), 0));
       v1::Scenario* s = response->add_scenarios();
+      if (info.spec.has_value()) {  // a hosted scenario: making one would take a host's slot
+        ToProto(*info.spec, s->mutable_spec());
+      } else {
+        ASSIGN_OR_RETURN(auto env, MakeEnvironment(info.name, EnvironmentOptions(), 0));
+        ToProto(env->spec(), s->mutable_spec());
+      }
       s->set_name(info.name);
       s->set_description(info.description);
-      ToProto(env->spec(), s->mutable_spec());
       for (const OptionInfo& o : info.options) {
         v1::ScenarioOption* p = s->add_options();
         p->set_name(o.name);
@@ -144,6 +149,11 @@ grpc::ServerUnaryReactor* EnvironmentServiceImpl::CloseEnvironments(
     response->set_closed(closed);
     return absl::OkStatus();
   });
+}
+
+grpc::ServerBidiReactor<v1::HostEnvironmentsRequest, v1::HostEnvironmentsResponse>*
+EnvironmentServiceImpl::HostEnvironments(grpc::CallbackServerContext*) {
+  return StartHostStream(draining_);
 }
 
 }  // namespace cadp

@@ -44,6 +44,9 @@ class EnvironmentServiceImpl final : public v1::EnvironmentService::CallbackServ
   grpc::ServerUnaryReactor* CloseEnvironments(grpc::CallbackServerContext* ctx,
                                               const v1::CloseEnvironmentsRequest* request,
                                               v1::CloseEnvironmentsResponse* response) override;
+  // A client hosting a scenario remote/<name>: server/host_stream.h.
+  grpc::ServerBidiReactor<v1::HostEnvironmentsRequest, v1::HostEnvironmentsResponse>*
+  HostEnvironments(grpc::CallbackServerContext* ctx) override;
 
  private:
   EnvironmentPool* pool_;

@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <new>
+#include <thread>
 #include <utility>
 
 #include "grpcpp/server_context.h"
@@ -56,6 +57,17 @@ grpc::ServerUnaryReactor* HandleAsync(grpc::CallbackServerContext* ctx,
       });
   if (!queued.ok()) reactor->Finish(ToGrpcStatus(queued));
   return reactor;
+}
+
+// For a streaming reactor's OnDone: ends the reactor's own thread, which may be the caller
+// (OnDone runs right after the thread's Finish) or not (a gRPC thread), before `delete this`.
+inline void JoinOrDetach(std::thread& thread) {
+  if (!thread.joinable()) return;
+  if (thread.get_id() == std::this_thread::get_id()) {
+    thread.detach();
+  } else {
+    thread.join();
+  }
 }
 
 }  // namespace cadp

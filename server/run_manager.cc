@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "core/envs/registry.h"
+#include "core/envs/remote/remote_env.h"
 #include "core/runtime/presets.h"
 #include "core/util/file_io.h"
 #include "core/util/logging.h"
@@ -19,9 +20,30 @@ namespace fs = std::filesystem;
 RunManager::RunManager(std::string data_dir, int max_runs, int64_t max_run_memory_bytes)
     : data_dir_(std::move(data_dir)),
       max_runs_(max_runs),
-      max_run_memory_bytes_(max_run_memory_bytes) {}
+      max_run_memory_bytes_(max_run_memory_bytes) {
+  host_listener_ = AddHostAttachListener([this](const std::string& name) { ResumeHosted(name); });
+}
 
-RunManager::~RunManager() { PauseAll(); }
+RunManager::~RunManager() {
+  RemoveHostAttachListener(host_listener_);
+  PauseAll();
+}
+
+void RunManager::ResumeHosted(const std::string& scenario) {
+  std::vector<std::shared_ptr<Run>> waiting;
+  for (const std::shared_ptr<Run>& run : List()) {
+    if (run->waiting_for_host() == scenario) waiting.push_back(run);
+  }
+  for (const std::shared_ptr<Run>& run : waiting) {
+    const std::string id = run->status().run_id;
+    if (absl::Status st = Resume(id); st.ok()) {
+      CADP_LOG(INFO) << "run " << id << " resumed: a host of " << scenario << " registered";
+    } else {
+      CADP_LOG(WARNING) << "run " << id << " waits for " << scenario << " but cannot resume: "
+                        << st;
+    }
+  }
+}
 
 void RunManager::LoadExisting() {
   const fs::path root = fs::path(data_dir_) / "runs";

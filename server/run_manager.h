@@ -3,7 +3,8 @@
 // On start (LoadExisting) it opens every run directory; runs that were RUNNING when the server
 // died come back PAUSED at their latest checkpoint. At most `max_runs` runs are RUNNING at once
 // (Start/Resume beyond that is RESOURCE_EXHAUSTED). PauseAll() checkpoints and pauses every
-// running run (SIGTERM).
+// running run (SIGTERM). A run paused by a hosted environment's fault resumes by itself when a
+// host registers its scenario again (core/envs/remote/remote_env.h).
 //
 // Thread-safety: safe for concurrent use.
 #ifndef CADP_SERVER_RUN_MANAGER_H_
@@ -50,6 +51,8 @@ class RunManager {
 
  private:
   absl::Status CheckCapacity() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
+  // Resumes the runs that wait for a host of `scenario` (called when one registers).
+  void ResumeHosted(const std::string& scenario);
 
   const std::string data_dir_;
   const int max_runs_;
@@ -58,6 +61,7 @@ class RunManager {
   std::map<std::string, std::shared_ptr<Run>> runs_ ABSL_GUARDED_BY(mu_);
   std::vector<std::string> order_ ABSL_GUARDED_BY(mu_);
   int64_t next_id_ ABSL_GUARDED_BY(mu_) = 1;
+  int host_listener_ = -1;
 };
 
 }  // namespace cadp

@@ -109,12 +109,7 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::RunEvent> {
     cancelled_ = true;
   }
   void OnDone() override {
-    // OnDone may run on the loop's own thread (right after its Finish) or on a gRPC thread.
-    if (thread_.get_id() == std::this_thread::get_id()) {
-      thread_.detach();
-    } else {
-      thread_.join();
-    }
+    JoinOrDetach(thread_);
     delete this;
   }
 

@@ -2,8 +2,9 @@ add_library(cadp_envs
   environment.cc
   registry.cc
   matrix/matrix_games.cc
+  remote/remote_env.cc
 )
-target_link_libraries(cadp_envs PUBLIC cadp_util absl::span absl::flat_hash_map absl::inlined_vector)
+target_link_libraries(cadp_envs PUBLIC cadp_util absl::span absl::flat_hash_map absl::inlined_vector absl::synchronization absl::time)
 cadp_warnings(cadp_envs)
 add_subdirectory(combat)
 
@@ -13,4 +14,5 @@ if(CADP_BUILD_TESTS)
             LABELS envs)
   cadp_test(NAME envs_test SOURCES environment_test.cc matrix/matrix_games_test.cc LIBS cadp_envs
             LABELS envs)
+  cadp_test(NAME remote_env_test SOURCES remote/remote_env_test.cc LIBS cadp_envs LABELS envs)
 endif()

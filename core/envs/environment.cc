@@ -1,13 +1,28 @@
 #include "core/envs/environment.h"
 
+#include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "core/util/logging.h"
 
 namespace cadp {
+namespace {
+constexpr absl::string_view kFaultPayload = "type.cadp.dev/environment_fault";
+}  // namespace
+
+absl::Status EnvironmentFault(absl::string_view message) {
+  absl::Status status = absl::UnavailableError(message);
+  status.SetPayload(kFaultPayload, absl::Cord("1"));
+  return status;
+}
+
+bool IsEnvironmentFault(const absl::Status& status) {
+  return absl::IsUnavailable(status) && status.GetPayload(kFaultPayload).has_value();
+}
 
 void Environment::Reset(std::optional<uint64_t> seed) {
   if (seed.has_value()) rng_.Seed(*seed);
+  reset_seed_ = seed;
   episode_step_ = 0;
   needs_reset_ = false;
   DoReset();
@@ -15,6 +30,7 @@ void Environment::Reset(std::optional<uint64_t> seed) {
 
 absl::Status Environment::CheckActions(absl::Span<const int32_t> actions) const {
   const EnvironmentSpec& s = spec();
+  if (absl::Status h = health(); !h.ok()) return h;
   if (needs_reset_) {
     return absl::FailedPreconditionError(
         episode_step_ == 0 ? "environment was never reset; call Reset first"
@@ -45,6 +61,10 @@ absl::Status Environment::CheckActions(absl::Span<const int32_t> actions) const 
 absl::StatusOr<StepResult> Environment::Step(absl::Span<const int32_t> actions) {
   if (absl::Status st = CheckActions(actions); !st.ok()) return st;
   StepResult result = DoStep(actions);
+  if (absl::Status h = health(); !h.ok()) {
+    needs_reset_ = true;
+    return h;
+  }
   CADP_CHECK(result.info.values.size() == spec().step_info_keys.size())
       << "a step must report one info value per spec().step_info_keys";
   ++episode_step_;

@@ -14,6 +14,11 @@
 // Determinism: an environment created with seed s replays the same episodes for the same actions.
 // Reset(seed) restarts its random stream at `seed`; Reset() continues it.
 //
+// Faults: an environment backed by another process (core/envs/remote/, a client-hosted one) can
+// lose its host or receive a malformed reply. It then reports the fault from health(), Step()
+// returns that status and the episode is over (needs_reset); a caller drops the episode. Built-in
+// environments never fault. A fault status is UNAVAILABLE and IsEnvironmentFault() is true of it.
+//
 // Thread-safety: external synchronization required (the server holds one mutex per environment).
 //
 // Example:
@@ -80,6 +85,13 @@ struct Frame {
   std::vector<UnitFrame> units;
 };
 
+// An UNAVAILABLE status marked as an environment fault (see the header comment): what
+// Environment::health() reports, so that a training run can tell a lost host (pause, resume when it
+// returns) from a bug (fail).
+absl::Status EnvironmentFault(absl::string_view message);
+// Whether `status` came from EnvironmentFault().
+bool IsEnvironmentFault(const absl::Status& status);
+
 class Environment {
  public:
   virtual ~Environment() = default;
@@ -91,8 +103,15 @@ class Environment {
   // Starts a new episode. With a seed, the random stream restarts there; without, it continues.
   void Reset(std::optional<uint64_t> seed = std::nullopt);
 
+  // OK unless the environment has faulted (see the header comment); after Reset() a caller checks
+  // it before reading the step. Reset() retries: it clears a fault that the next episode does not
+  // meet again.
+  virtual absl::Status health() const { return absl::OkStatus(); }
+
   // Advances one step with one action per agent (actions.size() == n_agents).
-  // Errors (the environment is left unchanged):
+  // Errors (the environment is left unchanged unless it faulted):
+  //   UNAVAILABLE (IsEnvironmentFault) - the environment faulted during the step; the episode is
+  //                      over and the step's results are meaningless;
   //   FAILED_PRECONDITION - never reset, or the episode already ended (call Reset);
   //   INVALID_ARGUMENT - wrong number of actions, an action out of [0, n_actions), or an action
   //                      not available to its agent (the message names agent, action and mask).
@@ -137,12 +156,15 @@ class Environment {
   virtual bool IsActionAvailable(int agent, int action) const = 0;
 
   Rng& rng() { return rng_; }
+  // The seed of the Reset() that DoReset() is serving, if one was given.
+  std::optional<uint64_t> reset_seed() const { return reset_seed_; }
 
  private:
   Rng rng_;
   bool continuing_episode_;
   bool needs_reset_ = true;
   int episode_step_ = 0;
+  std::optional<uint64_t> reset_seed_;
 };
 
 }  // namespace cadp

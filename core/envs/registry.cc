@@ -92,6 +92,26 @@ void RegisterEnvironment(ScenarioInfo info, EnvironmentFactory factory) {
   r.entries.emplace(std::move(name), Entry{std::move(info), std::move(factory)});
 }
 
+absl::Status TryRegisterEnvironment(ScenarioInfo info, EnvironmentFactory factory) {
+  Registry& r = Builtins();
+  absl::MutexLock lock(&r.mu);
+  std::string name = info.name;
+  if (r.entries.contains(name)) {
+    return absl::AlreadyExistsError(absl::StrCat("scenario ", name, " is already registered"));
+  }
+  r.entries.emplace(std::move(name), Entry{std::move(info), std::move(factory)});
+  return absl::OkStatus();
+}
+
+bool UnregisterEnvironment(absl::string_view name) {
+  Registry& r = Builtins();
+  absl::MutexLock lock(&r.mu);
+  auto it = r.entries.find(name);
+  if (it == r.entries.end()) return false;
+  r.entries.erase(it);
+  return true;
+}
+
 absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(absl::string_view name,
                                                              const EnvironmentOptions& options,
                                                              uint64_t seed) {

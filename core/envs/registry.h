@@ -19,6 +19,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -64,11 +65,20 @@ struct ScenarioInfo {
   std::string name;         // "family/scenario"
   std::string description;  // one line
   std::vector<OptionInfo> options;
+  // The scenario's spec when it is known without creating an environment (a hosted scenario,
+  // whose environments take a host's slot); unset for the built-in families.
+  std::optional<EnvironmentSpec> spec;
 };
 
 // Adds a scenario; called by the families' Register*Scenarios functions. A second registration
 // of the same name is a programming error and aborts.
 void RegisterEnvironment(ScenarioInfo info, EnvironmentFactory factory);
+
+// Adds a scenario at run time (a client-hosted one, core/envs/remote/): ALREADY_EXISTS when the
+// name is taken. UnregisterEnvironment removes it again (environments already made live on);
+// false when no such scenario was registered.
+absl::Status TryRegisterEnvironment(ScenarioInfo info, EnvironmentFactory factory);
+bool UnregisterEnvironment(absl::string_view name);
 
 // Creates scenario `name` with `options` and random seed `seed`. NOT_FOUND for an unknown name,
 // INVALID_ARGUMENT for an unknown option or a bad value.

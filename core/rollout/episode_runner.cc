@@ -36,6 +36,9 @@ absl::StatusOr<std::vector<EpisodeSummary>> EpisodeRunner::Run(const Policy& pol
   std::vector<bool> running(k, true);
   for (size_t e = 0; e < k; ++e) {
     envs_[e]->Reset();
+    // A hosted environment that lost its host (core/envs/remote/): nothing of this iteration
+    // is kept, and the caller sees the fault.
+    if (absl::Status fault = envs_[e]->health(); !fault.ok()) return fault;
     if (traces != nullptr) {
       (*traces)[e] = EpisodeTrace();
       if (auto f = envs_[e]->CurrentFrame()) (*traces)[e].frames.push_back(std::move(*f));
@@ -70,6 +73,7 @@ absl::StatusOr<std::vector<EpisodeSummary>> EpisodeRunner::Run(const Policy& pol
       }
       auto step = env.Step(absl::MakeConstSpan(&actions_[e * n], n));
       if (!step.ok()) {
+        if (IsEnvironmentFault(step.status())) return step.status();  // the episode is dropped
         return absl::InternalError(
             absl::StrCat("the runner chose an invalid action: ", step.status().message()));
       }

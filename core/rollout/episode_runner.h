@@ -57,7 +57,9 @@ class EpisodeRunner {
 
   // Plays one episode in every environment. `records` (one per environment, from
   // ReplayBuffer::NewEpisode) receive the transitions when given; `traces` receive frames and
-  // confidence matrices when given. INTERNAL if an environment rejects a chosen action (a bug).
+  // confidence matrices when given. INTERNAL if an environment rejects a chosen action (a bug);
+  // an environment's fault (Environment::health, a lost host) is returned as it is, and the
+  // episodes of this call are then incomplete: `records` must not be stored.
   // Actions by `selector` (core/rollout/action_selection.h) over the policy's outputs.
   absl::StatusOr<std::vector<EpisodeSummary>> Run(const Policy& policy, ExecutionMode mode,
                                                   const ActionSelector& selector, Rng& rng,

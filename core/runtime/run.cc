@@ -267,11 +267,17 @@ absl::Status Run::Resume() {
     }
     status_.state = RunState::kRunning;
     status_.error.clear();  // why it paused, if it paused by itself
+    waiting_for_host_.clear();
     worker_active_ = true;
     worker_ = std::thread([this] { Work(); });
   }
   WriteStatus();
   return absl::OkStatus();
+}
+
+std::string Run::waiting_for_host() const {
+  absl::MutexLock lock(&mu_);
+  return status_.state == RunState::kPaused ? waiting_for_host_ : std::string();
 }
 
 absl::Status Run::Pause() {
@@ -390,6 +396,19 @@ void Run::Work() {
           "paused by a failed write at t_env %d: %s; make room, then ResumeRun (the newest "
           "checkpoint on disk is t_env %d)",
           status().t_env, st.message(), last_checkpoint_t_);
+      CADP_LOG(ERROR) << "run " << run_id_ << ": " << error;
+      break;
+    }
+    if (IsEnvironmentFault(st)) {
+      // A hosted environment's host left or misbehaved: the iteration's episodes are dropped
+      // (nothing of them was stored) and the run waits, whole, for a host to come back.
+      {
+        absl::MutexLock lock(&mu_);
+        final_state = stop_requested_ ? RunState::kStopped : RunState::kPaused;
+        if (final_state == RunState::kPaused) waiting_for_host_ = config_.scenario;
+      }
+      error = absl::StrFormat("paused at t_env %d by an environment fault: %s", status().t_env,
+                              st.message());
       CADP_LOG(ERROR) << "run " << run_id_ << ": " << error;
       break;
     }

@@ -26,6 +26,10 @@
 // the newest checkpoint that loads. A write the disk refuses while training (a checkpoint, a
 // metrics record) pauses the run, with status().error saying what failed; nothing in memory is
 // lost, the checkpoints on disk stay as they were, and Resume continues once there is room.
+// An environment fault (a client-hosted scenario's host left or misbehaved,
+// core/envs/remote/remote_env.h) pauses the run the same way, with the fault in status().error;
+// the episodes it cut are dropped, and waiting_for_host() names the scenario until Resume, which
+// whoever hears of the host's return calls (the server's RunManager does).
 //
 // Thread-safety: all public methods are safe for concurrent use. The algorithm is touched only by
 // the worker thread, or by the caller while no worker runs. Acting reads the
@@ -137,6 +141,8 @@ class Run {
   absl::Status Pause();
   // PAUSED -> RUNNING.
   absl::Status Resume();
+  // The scenario whose environment fault paused the run, empty unless it is paused so.
+  std::string waiting_for_host() const;
   // Any live state -> STOPPED (final checkpoint written when the run has a network).
   absl::Status Stop();
   // Manual phase from now on (FAILED_PRECONDITION for non-CADP agents).
@@ -241,6 +247,7 @@ class Run {
   bool events_file_stale_ ABSL_GUARDED_BY(mu_) = false;  // events.jsonl lags events_
   bool pause_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool stop_requested_ ABSL_GUARDED_BY(mu_) = false;
+  std::string waiting_for_host_ ABSL_GUARDED_BY(mu_);
   bool checkpoint_requested_ ABSL_GUARDED_BY(mu_) = false;
   int64_t checkpoint_result_ ABSL_GUARDED_BY(mu_) = -1;
   absl::Status checkpoint_status_ ABSL_GUARDED_BY(mu_);

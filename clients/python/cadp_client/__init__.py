@@ -8,10 +8,12 @@
 ...         print(batch.reward)
 """
 # Modules, each importing only those below it: client (Client, Environments) -> runs (Run) ->
-# types (the returned values, CadpError) -> tensors -> _proto; policy, plot and __main__ beside.
+# types (the returned values, CadpError) -> tensors -> _proto; hosting (host, client-hosted
+# environments) -> types; policy, plot and __main__ beside.
 from cadp_client.client import Client, Environments
+from cadp_client.hosting import Host, PettingZooParallel, host
 from cadp_client.runs import Run
 from cadp_client.types import ActResult, Batch, CadpError, DEFAULT_ADDRESS, EnvSpec, Scenario
 
 __all__ = ["ActResult", "Batch", "CadpError", "Client", "DEFAULT_ADDRESS", "EnvSpec",
-           "Environments", "Run", "Scenario"]
+           "Environments", "Host", "PettingZooParallel", "Run", "Scenario", "host"]

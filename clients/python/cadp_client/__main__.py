@@ -18,6 +18,10 @@
   plot RUN_ID [RUN_ID ...] --out curves.png
                                   learning curves (test win rate of C and D against t_env)
   export RUN_ID --out policy.npz  the decentralized policy, for use without the server
+  host MODULE:FACTORY --name remote/X [--slots K] [--seeded_resets] [--command_timeout S]
+                                  serve environments made by MODULE.FACTORY() (SMAC's
+                                  StarCraft2Env interface) as scenario remote/X until Ctrl-C
+                                  (docs/hosted.md; needs an admin token where tokens are set)
 """
 import argparse
 import json
@@ -224,6 +228,37 @@ def _export(client: Client, args) -> int:
     return 0
 
 
+def _factory(spec: str):
+    """MODULE:FACTORY -> the callable (a class or a function of no arguments)."""
+    import importlib
+    module, sep, name = spec.partition(":")
+    if not sep or not module or not name:
+        raise SystemExit("host: expected MODULE:FACTORY (e.g. mypkg.envs:make_env), got %r" % spec)
+    target = importlib.import_module(module)
+    for part in name.split("."):
+        target = getattr(target, part)
+    if not callable(target):
+        raise SystemExit("host: %s is not callable" % spec)
+    return target
+
+
+def _host(client: Client, args) -> int:
+    from cadp_client.hosting import host  # only this command needs it
+    factory = _factory(args.factory)
+    h = host(client, args.name, factory, slots=args.slots, seeded_resets=args.seeded_resets,
+             command_timeout=args.command_timeout)
+    print("hosting %s (%d slots; agents=%d actions=%d obs=%d state=%d limit=%d); Ctrl-C ends it"
+          % (args.name, args.slots, h.spec.n_agents, h.spec.n_actions, h.spec.obs_size,
+             h.spec.state_size, h.spec.episode_limit), flush=True)
+    try:
+        h.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        h.close()
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cadp_client", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -291,6 +326,15 @@ def main(argv=None) -> int:
     p.add_argument("run_id")
     p.add_argument("--out", default="policy.npz")
     p.set_defaults(run=_export)
+    p = sub.add_parser("host", help="serve your own environments as a scenario remote/NAME")
+    p.add_argument("factory", help="MODULE:FACTORY, called once per slot")
+    p.add_argument("--name", required=True, help="the scenario, remote/NAME")
+    p.add_argument("--slots", type=int, default=1)
+    p.add_argument("--seeded_resets", action="store_true",
+                   help="call reset(seed=...) when the server sends a seed (SMAC: leave off)")
+    p.add_argument("--command_timeout", type=float, default=30.0,
+                   help="seconds the server waits for each reply")
+    p.set_defaults(run=_host)
     args = parser.parse_args(argv)
     try:
         with Client(args.address, timeout=args.timeout, ca_file=args.tls_ca,
