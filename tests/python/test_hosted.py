@@ -18,6 +18,7 @@ from cadp_client import CadpError, Client, host
 from cadp_client._proto import environment_pb2 as env_pb
 from cadp_client._proto import environment_pb2_grpc
 from cadp_client.tensors import from_numpy
+from bench_hosted_env import Forwarded  # bench/: conftest puts it on sys.path
 from conftest import ROOT, wait_until
 
 
@@ -288,7 +289,8 @@ def test_the_cli_host_killed_mid_run(client, server):
     """`python -m cadp_client host module:factory --name remote/x`, SIGKILLed while a run trains
     on it: the run pauses naming the slot; a host registering again resumes it."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [os.path.join(ROOT, "clients", "python"), os.path.dirname(os.path.abspath(__file__))]))
+        [os.path.join(ROOT, "clients", "python"), os.path.join(ROOT, "bench"),
+         os.path.dirname(os.path.abspath(__file__))]))
     proc = subprocess.Popen([sys.executable, "-m", "cadp_client", "--address", server.address,
                              "host", "test_hosted:Coordination", "--name", "remote/cli",
                              "--slots", "4"], stdout=subprocess.PIPE, text=True, env=env)
@@ -353,47 +355,6 @@ def test_a_run_learns_a_python_only_game(client):
     assert len(tests) >= 3, run.metrics()
     # Random play earns 1/3 on average; a learned policy reads the target off the observation.
     assert np.mean([m["test_return_mean"] for m in tests[-2:]]) >= 0.9, tests
-
-
-class Forwarded:
-    """SMAC's interface over a server-owned native environment (EnvironmentService): what a
-    host of real StarCraft II does, with combat/3m standing in for it."""
-
-    def __init__(self, client, scenario):
-        self.envs = client.create_environments(scenario)
-        self.spec = self.envs.spec
-        self.batch = None
-
-    def get_env_info(self):
-        s = self.spec
-        return {"n_agents": s.n_agents, "n_actions": s.n_actions, "obs_shape": s.obs_size,
-                "state_shape": s.state_size, "episode_limit": s.episode_limit,
-                "unit_dim": s.unit_dim}
-
-    def get_obs_feature_names(self):
-        return self.spec.obs_feature_names
-
-    def get_state_feature_names(self):
-        return self.spec.state_feature_names
-
-    def reset(self, seed=None):
-        self.batch = self.envs.reset(None if seed is None else [seed])
-
-    def step(self, actions):
-        self.batch = self.envs.step([actions])
-        return float(self.batch.reward[0]), bool(self.batch.terminated[0]), self.batch.info[0]
-
-    def get_obs(self):
-        return self.batch.obs[0]
-
-    def get_state(self):
-        return self.batch.state[0]
-
-    def get_avail_actions(self):
-        return self.batch.avail_actions[0]
-
-    def close(self):
-        self.envs.close()
 
 
 WALL_CLOCK = ("env_steps_per_s", "learner_steps_per_s", "wall_time_s", "time")
