@@ -1,6 +1,6 @@
 # libcadp_client (cadp::Client, policy files), libcadp_decentralized_policy (the exported policy's
 # forward without the server) and the cadpctl command-line tool.
-add_library(cadp_client client.cc npz.cc policy_file.cc)
+add_library(cadp_client client.cc host.cc npz.cc policy_file.cc)
 target_link_libraries(cadp_client PUBLIC cadp_api cadp_util gRPC::grpc++ absl::time
                       absl::synchronization)
 target_link_libraries(cadp_client PRIVATE PkgConfig::LIBZIP)

@@ -312,6 +312,30 @@ def test_the_cli_host_killed_mid_run(client, server):
     assert info["state"] == "COMPLETED", info
 
 
+def test_cadpctl_hosts_a_native_simulator(client, server):
+    """cadp::Host (clients/cpp/host.h) through `cadpctl host`: the C++ client serves its
+    in-process matrix/penalty as remote/cpp_penalty, and a run trains on it to its end."""
+    cadpctl = os.path.join(os.environ.get("CADP_BIN_DIR", os.path.join(ROOT, "build", "bin")),
+                           "cadpctl")
+    proc = subprocess.Popen([cadpctl, "host", "matrix/penalty", "--name", "remote/cpp_penalty",
+                             "--slots", "4", "--address", server.address],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("hosting matrix/penalty as remote/cpp_penalty (4 slots"), line
+        native = client.scenario("matrix/penalty").spec
+        hosted = client.scenario("remote/cpp_penalty").spec
+        assert hosted == native
+        run = client.create_run("vdn", "remote/cpp_penalty", overrides=overrides(t_max=300),
+                                start=True)
+        info = run.wait(timeout=120)
+        assert info["state"] == "COMPLETED", info
+        assert proc.poll() is None
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 def test_a_missed_deadline_pauses_the_run(client):
     fault_case(client, "remote/slow", {"step": lambda env: time.sleep(1.0)},
                "did not answer within the command timeout of 300ms", command_timeout=0.3)

@@ -2,6 +2,9 @@
 // environment) and env-script (the scripted baselines, in-process).
 #include <cstdint>
 #include <iostream>
+#include <memory>
+#include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -9,7 +12,9 @@
 #include "absl/strings/str_join.h"
 #include "clients/cpp/cadpctl/commands.h"
 #include "clients/cpp/cadpctl/output.h"
+#include "clients/cpp/host.h"
 #include "core/envs/combat/scripted.h"
+#include "core/envs/registry.h"
 #include "core/util/rng.h"
 
 namespace cadp::cadpctl {
@@ -116,6 +121,63 @@ int EnvScript(const std::string& name, const std::string& policy, const Invocati
   return 0;
 }
 
+// A simulator of this binary (core/envs) behind cadp::Host's interface.
+class NativeHosted final : public HostedEnvironment {
+ public:
+  explicit NativeHosted(std::unique_ptr<Environment> env) : env_(std::move(env)) {}
+  void Reset(std::optional<uint64_t> seed) override { env_->Reset(seed); }
+  HostedStep Step(const std::vector<int32_t>& actions) override {
+    HostedStep out;
+    auto r = env_->Step(actions);
+    if (!r.ok()) throw std::runtime_error(std::string(r.status().message()));
+    out.reward = r->reward;
+    out.terminated = r->terminated;
+    out.episode_limit = r->info.episode_limit;
+    out.info_values.assign(r->info.values.begin(), r->info.values.end());
+    return out;
+  }
+  std::vector<float> Observations() const override { return env_->Observations(); }
+  std::vector<float> State() const override { return env_->State(); }
+  std::vector<uint8_t> AvailActions() const override { return env_->AvailActions(); }
+
+ private:
+  std::unique_ptr<Environment> env_;
+};
+
+int HostNative(Client& client, const std::string& scenario, const Invocation& flags) {
+  // The spec as the server reports the same scenario (it has the same simulators compiled in).
+  auto listed = client.GetScenario(scenario);
+  if (!listed.ok()) return Fail(listed.status());
+  HostOptions options;
+  options.name = flags.String("name");
+  options.description = "cadpctl host " + scenario;
+  options.spec = listed->spec();
+  options.slots = flags.Int32("slots");
+  options.seeded_resets = true;
+  const uint64_t seed = flags.Uint64("seed");
+  std::vector<std::unique_ptr<Environment>> envs;
+  for (int i = 0; i < options.slots; ++i) {
+    auto env = MakeEnvironment(scenario, EnvironmentOptions(), seed + i);
+    if (!env.ok()) return Fail(env.status());
+    envs.push_back(std::move(*env));
+  }
+  size_t next = 0;
+  auto host = Host(client, options, [&]() -> std::unique_ptr<HostedEnvironment> {
+    return std::make_unique<NativeHosted>(std::move(envs.at(next++)));
+  });
+  if (!host.ok()) return Fail(host.status());
+  const v1::EnvironmentSpec& sp = (*host)->spec();
+  std::cout << absl::StrFormat(
+                   "hosting %s as %s (%d slots; agents=%d actions=%d obs=%d "
+                   "state=%d limit=%d)\n",
+                   scenario, options.name, options.slots, sp.n_agents(), sp.n_actions(),
+                   sp.obs_size(), sp.state_size(), sp.episode_limit())
+            << std::flush;
+  absl::Status ended = (*host)->Wait();
+  if (!ended.ok()) return Fail(ended);
+  return 0;
+}
+
 }  // namespace
 
 CommandGroup EnvironmentCommands() {
@@ -147,6 +209,15 @@ CommandGroup EnvironmentCommands() {
            [](Invocation& in) { return EnvScript(in.arg(0), in.arg(1), in); },
            "  POLICY: random, focus-fire, stop, smac-heuristic or smac-heuristic-rest. In-process\n"
            "  because the scripts read true unit positions, which the API does not expose.\n"},
+          {"host",
+           "SCENARIO",
+           "serve this binary's simulator of SCENARIO to the server as --name (remote/...)",
+           {{"name", FlagType::kString, "", "remote/X", "the hosted scenario's name"},
+            {"slots", FlagType::kInt32, "2", "K", "environments served at once"},
+            {"seed", FlagType::kUint64, "0", "S", "slot i's environment is made with seed S+i"}},
+           [](Invocation& in) { return HostNative(in.client(), in.arg(0), in); },
+           "  Until the stream ends (Ctrl-C). cadp::Host (clients/cpp/host.h) over an in-process\n"
+           "  Environment; the server's resets carry seeds, which it honours. docs/hosted.md.\n"},
       }};
 }
 
