@@ -370,11 +370,20 @@ def test_hosting_needs_an_admin_token(fresh_server, tmp_path):
 @pytest.mark.learning
 def test_a_run_learns_a_python_only_game(client):
     seeds = iter(range(100))
-    with host(client, "remote/coordination", lambda: Coordination(seed=next(seeds)), slots=8):
+    with host(client, "remote/coordination", lambda: Coordination(seed=next(seeds)), slots=10):
         run = client.create_run("vdn", "remote/coordination", overrides=overrides(
             t_max=1500, **{"evaluation.test_episodes": 4, "runner.parallel_envs": 4}), start=True)
         info = run.wait(timeout=240)
-    assert info["state"] == "COMPLETED", info
+        assert info["state"] == "COMPLETED", info
+        # Evaluate (an environment of its own: the 9th slot) and Act on the hosted scenario.
+        evaluated = run.evaluate(episodes=8)
+        assert evaluated["d"]["episodes"] == 8 and evaluated["d"]["return_mean"] >= 0.9
+        with client.create_environments("remote/coordination") as envs:
+            batch = envs.reset()
+            acted = run.act(envs, step=True)
+            target = int(np.argmax(batch.obs[0, 0]))
+            assert acted.actions.tolist() == [[target, target]]
+            assert acted.batch.reward.tolist() == [1.0]
     tests = [m for m in run.metrics() if "test_return_mean" in m]
     assert len(tests) >= 3, run.metrics()
     # Random play earns 1/3 on average; a learned policy reads the target off the observation.
