@@ -23,7 +23,7 @@ if(CADP_BUILD_TESTS)
             SOURCES run_config_test.cc acting_sessions_test.cc
             LIBS cadp_runtime
             LABELS runtime)
-  cadp_test(NAME run_test SOURCES run_test.cc LIBS cadp_runtime LABELS runtime)
+  cadp_test(NAME run_test SOURCES run_test.cc run_hosted_test.cc LIBS cadp_runtime LABELS runtime)
   cadp_test(NAME extension_test SOURCES extension_test.cc LIBS cadp_runtime LABELS runtime)
 endif()
 
