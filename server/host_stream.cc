@@ -1,6 +1,7 @@
 #include "server/host_stream.h"
 
 #include <memory>
+#include <set>
 #include <thread>
 #include <utility>
 
@@ -125,6 +126,19 @@ namespace {
 using Request = v1::HostEnvironmentsRequest;
 using Response = v1::HostEnvironmentsResponse;
 
+class HostStream;
+
+// The live streams, so that a draining server can end them (they never end by themselves).
+struct LiveStreams {
+  absl::Mutex mu;
+  std::set<HostStream*> streams ABSL_GUARDED_BY(mu);
+};
+
+LiveStreams& Live() {
+  static LiveStreams* live = new LiveStreams();
+  return *live;
+}
+
 class HostStream final : public grpc::ServerBidiReactor<Request, Response> {
  public:
   explicit HostStream(const std::atomic<bool>* draining)
@@ -132,6 +146,11 @@ class HostStream final : public grpc::ServerBidiReactor<Request, Response> {
     if (draining->load()) {
       Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
       return;
+    }
+    {
+      LiveStreams& live = Live();
+      absl::MutexLock lock(&live.mu);
+      live.streams.insert(this);
     }
     thread_ = std::thread([this] { WriteLoop(); });
     StartRead(&request_);
@@ -169,8 +188,25 @@ class HostStream final : public grpc::ServerBidiReactor<Request, Response> {
   }
 
   void OnDone() override {
+    {
+      LiveStreams& live = Live();
+      absl::MutexLock lock(&live.mu);
+      live.streams.erase(this);
+    }
     JoinOrDetach(thread_);  // not started when the server was draining
     delete this;
+  }
+
+  // Ends the stream: the first status is the one the call finishes with.
+  void End(const absl::Status& status, absl::string_view reason) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (!ended_) {
+        ended_ = true;
+        end_status_ = status;
+      }
+    }
+    channel_->Close(reason);
   }
 
  private:
@@ -213,18 +249,6 @@ class HostStream final : public grpc::ServerBidiReactor<Request, Response> {
       }
     }
     return absl::OkStatus();
-  }
-
-  // Ends the stream: the first status is the one the call finishes with.
-  void End(const absl::Status& status, absl::string_view reason) {
-    {
-      absl::MutexLock lock(&mu_);
-      if (!ended_) {
-        ended_ = true;
-        end_status_ = status;
-      }
-    }
-    channel_->Close(reason);
   }
 
   void WriteLoop() {
@@ -278,6 +302,14 @@ class HostStream final : public grpc::ServerBidiReactor<Request, Response> {
 grpc::ServerBidiReactor<v1::HostEnvironmentsRequest, v1::HostEnvironmentsResponse>* StartHostStream(
     const std::atomic<bool>* draining) {
   return new HostStream(draining);
+}
+
+void EndHostStreams() {
+  LiveStreams& live = Live();
+  absl::MutexLock lock(&live.mu);  // a stream leaves the set in OnDone, before it is deleted
+  for (HostStream* stream : live.streams) {
+    stream->End(absl::UnavailableError("server is shutting down"), "the server is shutting down");
+  }
 }
 
 }  // namespace cadp

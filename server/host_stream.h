@@ -75,6 +75,10 @@ class HostChannel final : public HostTransport {
 grpc::ServerBidiReactor<v1::HostEnvironmentsRequest, v1::HostEnvironmentsResponse>* StartHostStream(
     const std::atomic<bool>* draining);
 
+// Ends every live host stream with UNAVAILABLE (a draining server, after its runs paused: host
+// streams never end by themselves, so shutdown would otherwise wait out its grace period).
+void EndHostStreams();
+
 }  // namespace cadp
 
 #endif  // CADP_SERVER_HOST_STREAM_H_

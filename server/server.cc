@@ -12,6 +12,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/environment_service.h"
+#include "server/host_stream.h"
 #include "server/policy_service.h"
 #include "server/training_service.h"
 
@@ -138,6 +139,7 @@ void CadpServer::Shutdown() {
   // Before PauseAll: a queued StartRun or ResumeRun must not start a run after it.
   executor_->Shutdown();
   runs_->PauseAll();  // each running run writes a checkpoint and is marked paused
+  EndHostStreams();   // after the runs paused: they may have needed their hosts until then
   server_->Shutdown(absl::ToChronoTime(absl::Now() + options_.shutdown_grace));
 }
 

@@ -5,6 +5,7 @@ with the same spec registers again. The environments here are test doubles with 
 StarCraft2Env interface (smac is not installed), one of them forwarding a native combat/3m."""
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -365,6 +366,19 @@ def test_hosting_needs_an_admin_token(fresh_server, tmp_path):
     with Client(server.address, token=admin) as c:
         with host(c, "remote/guarded", Coordination):
             assert c.scenario("remote/guarded").spec.n_agents == 2
+
+
+def test_a_draining_server_ends_host_streams(fresh_server):
+    server = fresh_server()
+    with Client(server.address, timeout=10) as c:
+        h = host(c, "remote/drained", Coordination)
+        server.proc.send_signal(signal.SIGTERM)
+        with pytest.raises(CadpError) as e:
+            h.wait(timeout=30)
+        assert e.value.code == grpc.StatusCode.UNAVAILABLE, e.value
+        assert "shutting down" in e.value.details
+        assert server.proc.wait(timeout=30) == 0
+        h.close()
 
 
 @pytest.mark.learning
