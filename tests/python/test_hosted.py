@@ -108,7 +108,14 @@ def test_listed_while_hosted_and_gone_after(client):
                 client.create_environments("remote/listed")
             assert full.value.code == grpc.StatusCode.RESOURCE_EXHAUSTED
             assert "all 2 slots" in full.value.details
-        # A second host of the same live name, and one with another spec.
+        # A run needs runner.parallel_envs slots plus its test slots (2 here); one of the two is
+        # taken.
+        with pytest.raises(CadpError) as small:
+            with client.create_environments("remote/listed"):
+                client.create_run("qmix", "remote/listed", overrides=overrides(
+                    **{"runner.parallel_envs": 1}))
+        assert small.value.code == grpc.StatusCode.RESOURCE_EXHAUSTED, small.value
+        # A second host of the same live name.
         with pytest.raises(CadpError) as twice:
             host(client, "remote/listed", Coordination)
         assert twice.value.code == grpc.StatusCode.ALREADY_EXISTS
