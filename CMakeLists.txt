@@ -97,6 +97,7 @@ endfunction()
 # the build directory first; the test binary <name>_oracle_test reads it (its path, the script and
 # the Python in CADP_<NAME>_ORACLE_FIXTURE, _SCRIPT and _PYTHON). Without torch the fixture and the
 # tests fail; they never skip.
+if(CADP_BUILD_TESTS)
 set(CADP_ORACLE_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with torch for the oracles")
 function(cadp_oracle_test)
   cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
@@ -122,6 +123,7 @@ function(cadp_oracle_test)
   list(REMOVE_ITEM T_LABELS unit)
   cadp_label_discovered_tests(${target} ${T_LABELS})
 endfunction()
+endif()
 
 add_subdirectory(core)
 add_subdirectory(protos)

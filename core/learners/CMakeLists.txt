@@ -1,7 +1,7 @@
 # core/learners: the value-based learners (the Q-learner with the CADP pruning loss, Weighted QMIX,
 # QTRAN-base), what they share, and the on-policy pieces (ValueNorm, GAE).
 add_library(cadp_learners advantages.cc learner_batch.cc learner_networks.cc max_q_learner.cc
-            q_learner.cc qtran_learner.cc)
+            ppo_learner.cc pruning_loss.cc q_learner.cc qtran_learner.cc)
 target_link_libraries(cadp_learners PUBLIC cadp_agents cadp_mixers cadp_nn cadp_util
                       absl::status absl::statusor)
 cadp_warnings(cadp_learners)

@@ -46,9 +46,11 @@ absl::Status ValueNorm::Load(const std::string& prefix, const nn::TensorArchive&
   return absl::OkStatus();
 }
 
-void ComputeGae(absl::Span<const float> rewards, absl::Span<const float> values,
-                absl::Span<const float> next_masks, double gamma, double lambda,
-                absl::Span<float> advantages, absl::Span<float> returns) {
+namespace {
+
+template <typename T>
+void Gae(absl::Span<const T> rewards, absl::Span<const T> values, absl::Span<const T> next_masks,
+         double gamma, double lambda, absl::Span<T> advantages, absl::Span<T> returns) {
   const size_t steps = rewards.size();
   CADP_CHECK(values.size() == steps + 1 && next_masks.size() == steps &&
              advantages.size() == steps && returns.size() == steps)
@@ -58,12 +60,13 @@ void ComputeGae(absl::Span<const float> rewards, absl::Span<const float> values,
     const double m = next_masks[k];
     const double delta = rewards[k] + gamma * values[k + 1] * m - values[k];
     next_advantage = delta + gamma * lambda * m * next_advantage;
-    advantages[k] = static_cast<float>(next_advantage);
-    returns[k] = static_cast<float>(next_advantage + values[k]);
+    advantages[k] = static_cast<T>(next_advantage);
+    returns[k] = static_cast<T>(next_advantage + values[k]);
   }
 }
 
-void NormalizeAdvantages(absl::Span<float> advantages, absl::Span<const float> active) {
+template <typename T>
+void Normalize(absl::Span<T> advantages, absl::Span<const float> active) {
   CADP_CHECK(advantages.size() == active.size()) << "NormalizeAdvantages: one flag per entry";
   double sum = 0, count = 0;
   for (size_t k = 0; k < advantages.size(); ++k) {
@@ -76,7 +79,29 @@ void NormalizeAdvantages(absl::Span<float> advantages, absl::Span<const float> a
     if (active[k] == 1) squares += (advantages[k] - mean) * (advantages[k] - mean);
   }
   const double std = std::sqrt(squares / count);
-  for (float& a : advantages) a = static_cast<float>((a - mean) / (std + 1e-5));
+  for (T& a : advantages) a = static_cast<T>((a - mean) / (std + 1e-5));
+}
+
+}  // namespace
+
+void ComputeGae(absl::Span<const float> rewards, absl::Span<const float> values,
+                absl::Span<const float> next_masks, double gamma, double lambda,
+                absl::Span<float> advantages, absl::Span<float> returns) {
+  Gae(rewards, values, next_masks, gamma, lambda, advantages, returns);
+}
+
+void ComputeGae(absl::Span<const double> rewards, absl::Span<const double> values,
+                absl::Span<const double> next_masks, double gamma, double lambda,
+                absl::Span<double> advantages, absl::Span<double> returns) {
+  Gae(rewards, values, next_masks, gamma, lambda, advantages, returns);
+}
+
+void NormalizeAdvantages(absl::Span<float> advantages, absl::Span<const float> active) {
+  Normalize(advantages, active);
+}
+
+void NormalizeAdvantages(absl::Span<double> advantages, absl::Span<const float> active) {
+  Normalize(advantages, active);
 }
 
 }  // namespace cadp

@@ -63,10 +63,15 @@ class ValueNorm {
 void ComputeGae(absl::Span<const float> rewards, absl::Span<const float> values,
                 absl::Span<const float> next_masks, double gamma, double lambda,
                 absl::Span<float> advantages, absl::Span<float> returns);
+// The same in double (the learner's double instantiation, for the PyTorch oracle).
+void ComputeGae(absl::Span<const double> rewards, absl::Span<const double> values,
+                absl::Span<const double> next_masks, double gamma, double lambda,
+                absl::Span<double> advantages, absl::Span<double> returns);
 
 // In place over all entries, with mean and population std over those whose active flag is 1;
 // entries are left as they are when none is active.
 void NormalizeAdvantages(absl::Span<float> advantages, absl::Span<const float> active);
+void NormalizeAdvantages(absl::Span<double> advantages, absl::Span<const float> active);
 
 }  // namespace cadp
 

@@ -1,7 +1,7 @@
 // LearnerConfig and PruningConfig: the learners' hyperparameters (RunConfig.learner and
 // RunConfig.pruning; defaults as the CADP authors' QMIX_CADP config, cadp-reference section 5.2),
 // with the sections of the max_q_learner (Weighted QMIX, learner.wqmix.*) and the qtran_learner
-// (QTRAN-base, learner.qtran.*), which only those algorithms read.
+// (QTRAN-base, learner.qtran.*) and MAPPO (learner.ppo.*), which only those algorithms read.
 #ifndef CADP_CORE_LEARNERS_LEARNER_CONFIG_H_
 #define CADP_CORE_LEARNERS_LEARNER_CONFIG_H_
 
@@ -51,6 +51,28 @@ struct QtranConfig {
   QtranNetworkSize network_size = QtranNetworkSize::kSmall;
 };
 
+// The mappo learner's own fields (learner.ppo.*; defaults: marlbenchmark/on-policy's config.py
+// and its SMAC scripts, baselines-vd-pg 1.9-1.10; the rollout's environments are
+// runner.parallel_envs, the actor's lr learner.lr, gamma learner.gamma, the gradient clip
+// learner.grad_norm_clip, each network's own).
+struct PpoConfig {
+  int rollout_length = 400;         // episode_length: steps per environment per rollout
+  int epochs = 15;                  // ppo_epoch
+  int num_mini_batch = 1;           // minibatches per epoch
+  double clip = 0.2;                // clip_param: the ratio's clip and the value clip
+  double entropy_coef = 0.01;
+  double value_loss_coef = 1.0;
+  double huber_delta = 10.0;
+  double critic_lr = 5e-4;
+  double adam_eps = 1e-5;           // opti_eps, both Adams
+  double gae_lambda = 0.95;
+  int chunk_length = 10;            // data_chunk_length: the recurrent training's sequences
+  bool agent_specific_state = true;  // the critic reads AS = [state, obs_i, id] (else [state, id])
+  bool death_mask = true;           // use_mustalive: a dead agent's critic input is its id alone
+  bool value_active_masks = false;  // the SMAC scripts' --use_value_active_masks turns it off
+  bool policy_active_masks = true;  // dead agents' steps leave the policy loss and entropy
+};
+
 struct LearnerConfig {
   // The training algorithm (core/algorithms' registry; PyMARL's `learner`): "q_learner" is the
   // value-decomposition Q-learner family (IQL, VDN, QMIX, QPLEX, with or without CADP);
@@ -74,6 +96,7 @@ struct LearnerConfig {
   int threads = 0;
   WqmixConfig wqmix;  // read by the max_q_learner only
   QtranConfig qtran;  // read by the qtran_learner only
+  PpoConfig ppo;      // read by the mappo learner only
 };
 
 struct PruningConfig {

@@ -11,6 +11,7 @@
 #include "core/agents/agent_network.h"
 #include "core/agents/critic_network.h"
 #include "core/agents/policy.h"
+#include "core/learners/ppo_learner.h"
 #include "core/nn/oracle_fixture.h"
 
 #ifndef CADP_MAPPO_ORACLE_FIXTURE
@@ -169,6 +170,97 @@ TEST(MappoOracleTest, CriticForwardAndGradientsMatchPyTorch) {
     const MatrixD got =
         Eigen::Map<const MatrixD>(p.param->grad.data(), want.rows(), want.cols());
     EXPECT_LT(RelativeError(got, want), 1e-9) << "critic d/d " << p.name;
+  }
+}
+
+// One PPO update (tests/oracle/mappo_oracle.py's ppo_case): GAE with ValueNorm, the advantages'
+// normalisation, the chunks, ValueNorm's update, the three actor losses and the value loss, and
+// every actor and critic gradient.
+TEST(MappoOracleTest, OnePpoUpdateMatchesPyTorch) {
+  ASSERT_TRUE(Fixture().error().empty()) << Fixture().error();
+  constexpr int kL = 6, kS = kC - kN;  // the critic reads [state, id]: state size 6
+  EnvironmentSpec spec;
+  spec.n_agents = kN;
+  spec.n_actions = kA;
+  spec.obs_size = kD;
+  spec.state_size = kS;
+  spec.episode_limit = kL;
+  LearnerConfig learner;
+  learner.name = "mappo";
+  learner.gamma = 0.99;
+  learner.ppo.rollout_length = kL;
+  learner.ppo.chunk_length = 4;
+  learner.ppo.gae_lambda = 0.95;
+  learner.ppo.clip = 0.2;
+  learner.ppo.entropy_coef = 0.01;
+  learner.ppo.value_loss_coef = 1.0;
+  learner.ppo.huber_delta = 0.5;  // both branches of the Huber loss
+  learner.ppo.agent_specific_state = false;
+  PruningConfig pruning;
+  auto created = BasicPpoLearner<double>::Create(Actor(true, true), learner, pruning, spec, 1);
+  ASSERT_TRUE(created.ok()) << created.status();
+  BasicPpoLearner<double>& ppo = **created;
+  SetParameters(ppo.actor_parameters(), "ppo.actor");
+  SetParameters(ppo.critic_parameters(), "ppo.critic");
+
+  Rollout r;
+  r.Resize(kEnvs, kL, kN, kA, kD, kC, kH);
+  auto copy = [](const MatrixD& m, auto* out) {
+    ASSERT_EQ(static_cast<size_t>(m.size()), out->size());
+    for (Index k = 0; k < m.size(); ++k) {
+      (*out)[k] = static_cast<typename std::decay_t<decltype(*out)>::value_type>(m.data()[k]);
+    }
+  };
+  copy(At("ppo.rollout.actor_x"), &r.actor_x);
+  copy(At("ppo.rollout.critic_x"), &r.critic_x);
+  copy(At("ppo.rollout.avail"), &r.avail);
+  copy(At("ppo.rollout.actor_h"), &r.actor_h);
+  copy(At("ppo.rollout.critic_h"), &r.critic_h);
+  copy(At("ppo.rollout.values"), &r.values);
+  copy(At("ppo.rollout.actions"), &r.actions);
+  copy(At("ppo.rollout.log_probs"), &r.log_probs);
+  copy(At("ppo.rollout.rewards"), &r.rewards);
+  copy(At("ppo.rollout.next_masks"), &r.next_masks);
+  copy(At("ppo.rollout.starts"), &r.starts);
+
+  std::vector<double> returns, advantages;
+  ppo.ComputeReturns(r, &returns, &advantages);
+  EXPECT_LT(RelativeError(Eigen::Map<const MatrixD>(returns.data(), returns.size(), 1),
+                          At("ppo.returns")),
+            1e-9);
+  EXPECT_LT(RelativeError(Eigen::Map<const MatrixD>(advantages.data(), advantages.size(), 1),
+                          At("ppo.advantages")),
+            1e-9);
+  const auto chunks = ppo.CutChunks(r);
+  ASSERT_EQ(chunks.size(), 4u);
+  const int want[4][3] = {{0, 0, 3}, {0, 3, 3}, {1, 0, 4}, {1, 4, 2}};
+  for (int c = 0; c < 4; ++c) {
+    EXPECT_EQ(chunks[c].env, want[c][0]);
+    EXPECT_EQ(chunks[c].start, want[c][1]);
+    EXPECT_EQ(chunks[c].length, want[c][2]);
+  }
+  PpoMinibatch<double> mb;
+  ppo.Gather(r, returns, advantages, chunks, &mb);
+  const PpoStats stats = ppo.ComputeGradients(mb, /*pruning_weight=*/0.7);
+  auto scalar = [](double got, const std::string& name) {
+    const double w = At(name)(0, 0);
+    EXPECT_LT(std::abs(got - w) / std::max(std::abs(w), 1e-300), 1e-9) << name << " " << got;
+  };
+  scalar(ppo.value_norm().mean(), "ppo.value_norm.mean");
+  scalar(ppo.value_norm().variance(), "ppo.value_norm.variance");
+  scalar(stats.policy_loss, "ppo.policy_loss");
+  scalar(stats.entropy, "ppo.entropy");
+  scalar(stats.pruning_loss, "ppo.pruning_loss");
+  scalar(stats.value_loss, "ppo.value_loss");
+  EXPECT_GT(stats.clip_fraction, 0.0);  // the fixture exercises both branches of the clip
+  EXPECT_LT(stats.clip_fraction, 1.0);
+  for (const auto& [key, params] : {std::pair{std::string("actor"), &ppo.actor_parameters()},
+                                    std::pair{std::string("critic"), &ppo.critic_parameters()}}) {
+    for (const auto& p : *params) {
+      const MatrixD& w = At("ppo.grad." + key + "." + p.name);
+      const MatrixD got = Eigen::Map<const MatrixD>(p.param->grad.data(), w.rows(), w.cols());
+      EXPECT_LT(RelativeError(got, w), 1e-9) << key << " d/d " << p.name;
+    }
   }
 }
 

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "core/learners/pruning_loss.h"
 #include "core/nn/ops.h"
 #include "core/util/logging.h"
 #include "core/util/parallel.h"
@@ -257,26 +258,12 @@ LearnerStats BasicQLearner<T>::ComputeShard(const EpisodeBatch& batch, double pr
   LearnerStats stats;
   stats.self_confidence = 1.0;
   if (out.confidence.valid()) {
-    const Index K = agent_config_.attention_heads;
-    const Index rows = TB * K * N;
-    diag_idx_.resize(static_cast<size_t>(out.confidence.rows()));
-    for (size_t r = 0; r < diag_idx_.size(); ++r) diag_idx_[r] = static_cast<int>(r % N);
-    nn::Var<T> diag = nn::SliceRows(nn::GatherCols(out.confidence, diag_idx_), 0, rows);
-    nn::Var<T> per_step =
-        nn::SumCols(nn::Reshape(nn::Log(nn::AddScalar(diag, T(1e-8))), TB, K * N));
-    const double norm = pruning_.normalization == PruningNormalization::kMeanEntries
-                            ? 1.0 / static_cast<double>(K * N * N)
-                            : 1.0 / static_cast<double>(K);
-    nn::Var<T> pruning = nn::Scale(nn::MaskedMean(per_step, data_.mask), static_cast<T>(-norm));
+    const PruningTerm<T> term =
+        PruningLoss(out.confidence, TB, agent_config_.attention_heads, static_cast<int>(N),
+                    data_.mask, pruning_.normalization, &diag_idx_);
+    nn::Var<T> pruning = term.loss;
     stats.pruning_loss = static_cast<double>(pruning.value()(0, 0));
-    const nn::Matrix<T>& dv = diag.value();
-    double sum = 0, count = 0;
-    for (Index r = 0; r < TB; ++r) {
-      if (data_.mask(r, 0) == T(0)) continue;
-      for (Index k = 0; k < K * N; ++k) sum += static_cast<double>(dv(r * K * N + k, 0));
-      count += static_cast<double>(K * N);
-    }
-    stats.self_confidence = count > 0 ? sum / count : 1.0;
+    stats.self_confidence = term.self_confidence;
     if (pruning_weight != 0.0) {
       const double w = pruning_weight * (weights ? weights->transitions : 1.0);
       loss = nn::Add(loss, nn::Scale(pruning, static_cast<T>(w)));

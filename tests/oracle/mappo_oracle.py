@@ -134,6 +134,160 @@ class Critic(nn.Module):
         return self.v_out(f), h
 
 
+def as_float32(t):
+    """The C++ Rollout holds float32; keep its inputs exactly representable."""
+    return t.float().double()
+
+
+# One PPO update (ppo_case): a rollout of L steps of the ENVS environments.
+L, CHUNK, GAMMA, LAMBDA, CLIP, ENTROPY, VALUE_COEF, HUBER, PRUNE_W = 6, 4, 0.99, 0.95, 0.2, 0.01, 1.0, 0.5, 0.7
+
+
+def huber(e, delta):
+    a = e.abs()
+    return torch.where(a <= delta, e * e / 2, delta * (a - delta / 2))
+
+
+def ppo_case():
+    """One minibatch of all chunks of a rollout, as on-policy's R_MAPPO.ppo_update computes it:
+    GAE over de-normalised values, advantages normalised over the alive entries, ValueNorm's update
+    on the minibatch's returns, the clipped surrogate with the masked entropy and the pruning loss,
+    the clipped Huber value loss; written per chunk and step, independently of the C++ layout.
+    Environment 0's episode ends at step 2 (a new one starts at 3); environment 1's at step 5, its
+    agent 2 is dead from step 2 on."""
+    actor = Actor(cadp=True, recurrent=True)
+    critic = Critic()
+    randomize(actor)
+    randomize(critic)
+    put_modules("ppo.actor", actor)
+    put_modules("ppo.critic", critic)
+    ax = as_float32(torch.randn(L + 1, ENVS, N, D))
+    cx = as_float32(torch.randn(L + 1, ENVS, N, C))
+    avail = (torch.rand(L + 1, ENVS, N, A) < 0.6).double()
+    avail[..., 0] = 1.0
+    avail[2:, 1, 2] = torch.tensor([1.0, 0, 0, 0, 0])
+    starts = torch.zeros(L, ENVS)
+    starts[3, 0] = 1
+    next_masks = torch.ones(L, ENVS)
+    next_masks[2, 0] = 0
+    next_masks[5, 1] = 0
+    ah = as_float32(torch.randn(L + 1, ENVS, N, H) * 0.5)
+    ch = as_float32(torch.randn(L + 1, ENVS, N, H) * 0.5)
+    ah[3, 0] = 0
+    ch[3, 0] = 0
+    values = as_float32(torch.randn(L + 1, ENVS, N))
+    rewards = as_float32(torch.rand(L, ENVS))
+    actions = torch.zeros(L, ENVS, N, dtype=torch.long)
+    for t in range(L):
+        for e in range(ENVS):
+            for i in range(N):
+                choices = torch.nonzero(avail[t, e, i]).flatten()
+                actions[t, e, i] = choices[torch.randint(len(choices), (1,))]
+
+    # 1. GAE with a fresh ValueNorm (mean 0, variance 1e-2: D(v) = 0.1 v), per (env, agent).
+    denorm = values * 0.1
+    adv = torch.zeros(L, ENVS, N)
+    last = torch.zeros(ENVS, N)
+    for t in reversed(range(L)):
+        m = next_masks[t].unsqueeze(-1)
+        delta = rewards[t].unsqueeze(-1) + GAMMA * denorm[t + 1] * m - denorm[t]
+        last = delta + GAMMA * LAMBDA * m * last
+        adv[t] = last
+    returns = adv + denorm[:L]
+    alive = 1.0 - ((avail[:L, ..., 1:].sum(-1) == 0) & (avail[:L, ..., 0] == 1)).double()
+    mu = (adv * alive).sum() / alive.sum()
+    sigma = (((adv - mu) ** 2 * alive).sum() / alive.sum()).sqrt()
+    norm_adv = (adv - mu) / (sigma + 1e-5)
+    put("ppo.returns", returns.reshape(-1, 1))
+    put("ppo.advantages", norm_adv.reshape(-1, 1))
+
+    # 2. The chunks: never across an episode start, at most CHUNK steps.
+    chunks = [(0, 0, 3), (0, 3, 3), (1, 0, 4), (1, 4, 2)]
+
+    # 3. ValueNorm's update on the minibatch's returns (read as float32, as the learner's).
+    r32 = returns.float().double()
+    beta = 0.99999
+    run_mean = (1 - beta) * r32.mean()
+    run_sq = (1 - beta) * (r32 ** 2).mean()
+    debias = 1 - beta
+    vn_mean = run_mean / debias
+    vn_var = torch.clamp(run_sq / debias - vn_mean ** 2, min=1e-2)
+    put("ppo.value_norm.mean", vn_mean)
+    put("ppo.value_norm.variance", vn_var)
+    targets = (returns - vn_mean) / vn_var.sqrt()
+
+    def actor_pass():
+        logps, ents, prune, masks = [], [], [], []
+        for e, start, length in chunks:
+            h = ah[start, e]
+            for k in range(length):
+                t = start + k
+                logits, h, c = actor(ax[t, e].unsqueeze(0), h, decentralized=False)
+                logits = logits.masked_fill(avail[t, e] == 0, -1e10)
+                logp = torch.log_softmax(logits, dim=-1)
+                logps.append(logp.gather(1, actions[t, e].unsqueeze(1)).squeeze(1))
+                ents.append(-(logp.exp() * logp).sum(-1))
+                diag = torch.diagonal(c[0], dim1=-2, dim2=-1)  # [K, N]
+                prune.append(-torch.log(diag + 1e-8).sum() / (K * N * N))
+                masks.append(alive[t, e])
+        return torch.cat(logps), torch.cat(ents), torch.stack(prune), torch.cat(masks)
+
+    with torch.no_grad():
+        logp_now, _, _, _ = actor_pass()
+    old = as_float32(logp_now + 0.15 * torch.randn_like(logp_now))
+    # The old log-probs in rollout order [L, ENVS, N] (entries outside the chunks: none).
+    old_full = torch.zeros(L, ENVS, N)
+    pos = 0
+    for e, start, length in chunks:
+        for k in range(length):
+            old_full[start + k, e] = old[pos:pos + N]
+            pos += N
+
+    logp, ent, prune, mask = actor_pass()
+    ratio = (logp - old).exp()
+    a_flat = torch.cat([norm_adv[s + k, e] for e, s, n in chunks for k in range(n)])
+    surrogate = torch.min(ratio * a_flat, torch.clamp(ratio, 1 - CLIP, 1 + CLIP) * a_flat)
+    policy_loss = -(surrogate * mask).sum() / mask.sum()
+    entropy = (ent * mask).sum() / mask.sum()
+    pruning = prune.mean()
+    actor_loss = policy_loss - ENTROPY * entropy + PRUNE_W * pruning
+
+    v_new, v_old, tgt = [], [], []
+    for e, start, length in chunks:
+        h = ch[start, e]
+        for k in range(length):
+            t = start + k
+            v, h = critic(cx[t, e], h)
+            v_new.append(v.squeeze(-1))
+            v_old.append(values[t, e])
+            tgt.append(targets[t, e])
+    v_new, v_old, tgt = torch.cat(v_new), torch.cat(v_old), torch.cat(tgt)
+    v_clip = v_old + torch.clamp(v_new - v_old, -CLIP, CLIP)
+    value_loss = VALUE_COEF * torch.max(huber(tgt - v_new, HUBER), huber(tgt - v_clip, HUBER)).mean()
+    actor.zero_grad()
+    critic.zero_grad()
+    (actor_loss + value_loss).backward()
+
+    put("ppo.rollout.actor_x", ax.reshape(-1, D))
+    put("ppo.rollout.critic_x", cx.reshape(-1, C))
+    put("ppo.rollout.avail", avail.reshape(-1, A))
+    put("ppo.rollout.actor_h", ah.reshape(-1, H))
+    put("ppo.rollout.critic_h", ch.reshape(-1, H))
+    put("ppo.rollout.values", values.reshape(-1, 1))
+    put("ppo.rollout.actions", actions.double().reshape(-1, 1))
+    put("ppo.rollout.log_probs", old_full.reshape(-1, 1))
+    put("ppo.rollout.rewards", rewards.reshape(-1, 1))
+    put("ppo.rollout.next_masks", next_masks.reshape(-1, 1))
+    put("ppo.rollout.starts", starts.reshape(-1, 1))
+    put("ppo.policy_loss", policy_loss)
+    put("ppo.entropy", entropy)
+    put("ppo.pruning_loss", pruning)
+    put("ppo.value_loss", value_loss)
+    for key, module in (("actor", actor), ("critic", critic)):
+        for name, p in module.named_parameters():
+            put(f"ppo.grad.{key}.{name}", p.grad)
+
+
 def put_modules(key, module):
     for name, p in module.state_dict().items():
         put(f"{key}.{name}", p)
@@ -211,6 +365,7 @@ def main():
     ((values * value_weight).sum() + (hiddens * hidden_weight).sum()).backward()
     put_grads("critic", critic)
 
+    ppo_case()
     fixture.write(args.out)
 
 
