@@ -28,6 +28,12 @@ template <typename T>
 void BuildCriticInputs(CriticInput input, bool death_mask, const EpisodeBatch& batch,
                        nn::Matrix<T>* x);
 
+// One step of E environments (the on-policy rollout's): obs [E*N*O], state [E*S], avail
+// [E*N*A] -> out [E*N rows of CriticInputSize], row e*N + i.
+void BuildCriticStepInputs(CriticInput input, bool death_mask, int n_agents, int obs_size,
+                           int state_size, int n_actions, const float* obs, const float* state,
+                           const uint8_t* avail, int envs, float* out);
+
 }  // namespace cadp
 
 #endif  // CADP_CORE_AGENTS_CRITIC_INPUTS_H_

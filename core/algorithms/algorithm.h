@@ -55,6 +55,7 @@ struct AlgorithmSetup {
   PruningConfig pruning;
   EnvironmentSpec spec;
   uint64_t seed = 1;
+  int parallel_envs = 1;  // runner.parallel_envs: the training environments Iterate gets
 };
 
 // What the Run hands one iteration.
@@ -71,7 +72,10 @@ struct IterationContext {
 
 // What one iteration did.
 struct IterationResult {
-  std::vector<EpisodeSummary> episodes;  // the training episodes it played, in order
+  std::vector<EpisodeSummary> episodes;  // the training episodes it finished, in order
+  // Environment steps it took: -1 when they are the finished episodes' lengths (whole episodes);
+  // an on-policy rollout steps a fixed count across episode boundaries.
+  int64_t env_steps = -1;
   int learner_steps = 0;                 // gradient steps it took
   // metrics() summed over those steps, in metrics()' order (empty when it took none).
   std::vector<double> metric_sums;

@@ -354,6 +354,25 @@ PpoStats BasicPpoLearner<T>::Train(const Rollout& rollout, double pruning_weight
 }
 
 template <typename T>
+void BasicPpoLearner<T>::CriticStep(const float* x, int rows, const float* h_in, float* values,
+                                    float* h_out) {
+  const Index C = critic_->input_size(), H = critic_->hidden_size();
+  critic_x_.resize(rows, C);
+  critic_h_.resize(rows, H);
+  for (Index k = 0; k < rows * C; ++k) critic_x_.data()[k] = static_cast<T>(x[k]);
+  for (Index k = 0; k < rows * H; ++k) critic_h_.data()[k] = static_cast<T>(h_in[k]);
+  critic_tape_.Reset();
+  auto out = critic_->Forward(critic_tape_, critic_tape_.InputRef(&critic_x_),
+                              critic_tape_.InputRef(&critic_h_), 1);
+  for (Index r = 0; r < rows; ++r) values[r] = static_cast<float>(out.value.value()(r, 0));
+  if (out.hidden.valid()) {
+    for (Index k = 0; k < rows * H; ++k) h_out[k] = static_cast<float>(out.hidden.value().data()[k]);
+  } else if (h_out != h_in) {
+    std::copy(h_in, h_in + rows * H, h_out);
+  }
+}
+
+template <typename T>
 std::shared_ptr<const Policy> BasicPpoLearner<T>::Snapshot() const {
   return Policy::FromNetwork(*actor_, ActionOutput::kLogits);
 }

@@ -145,6 +145,11 @@ class BasicPpoLearner {
   // clip_fraction, actor_grad_norm, critic_grad_norm, and for CADP pruning_loss, self_confidence.
   const std::vector<LearnerMetric>& metrics() const { return metrics_; }
   int64_t train_steps() const { return train_steps_; }
+  // The critic's step for `rows` agent rows at collection: x [rows, critic inputs], h_in
+  // [rows, H] -> values [rows] (normalised), h_out [rows, H] (may alias h_in; left as h_in's
+  // values for a non-recurrent critic). No gradient.
+  void CriticStep(const float* x, int rows, const float* h_in, float* values, float* h_out);
+  int critic_input_size() const { return critic_->input_size(); }
   // The acting policy (logits) of the current actor weights.
   std::shared_ptr<const Policy> Snapshot() const;
 
@@ -174,7 +179,8 @@ class BasicPpoLearner {
   ValueNorm value_norm_;
   std::vector<LearnerMetric> metrics_;
   int64_t train_steps_ = 0;
-  nn::Tape<T> tape_;
+  nn::Tape<T> tape_, critic_tape_;
+  nn::Matrix<T> critic_x_, critic_h_;  // CriticStep's inputs
   std::vector<int> diag_idx_;
 };
 

@@ -32,6 +32,20 @@ void Qtran(RunConfig& c) {
   c.learner.name = "qtran_learner";
 }
 
+// marlbenchmark/on-policy's MAPPO (baselines-vd-pg 1.9): the R_Actor and R_Critic, 8 rollout
+// environments of 400 steps, Adam 5e-4 (eps 1e-5) for both networks, ppo_epoch 15 and clip 0.2
+// by default (per map below), GAE 0.95, chunks of 10; the CADP-PG actor's pruning coefficient is
+// the authors' hard-coded 0.5 (cadp-reference 2.2).
+void Mappo(RunConfig& c) {
+  c.learner.name = "mappo";
+  c.agent.architecture = AgentArchitecture::kMappo;
+  c.agent.input_last_action = true;  // on-policy's SMAC obs holds the last actions and the id
+  c.agent.input_agent_id = true;
+  c.runner.parallel_envs = 8;
+  c.learner.ppo = PpoConfig();
+  c.pruning.alpha = 0.5;
+}
+
 struct PresetDef {
   const char* name;
   const char* description;
@@ -58,7 +72,34 @@ constexpr PresetDef kPresets[] = {
      AgentKind::kRnn, "qmix", 0.0, CwQmix},
     {"qtran", "QTRAN-base with PyMARL's RNN agent (PyMARL's qtran_learner)", AgentKind::kRnn,
      "none", 0.0, Qtran},
+    {"mappo", "MAPPO (marlbenchmark/on-policy's rMAPPO; the MLP actor on corridor)",
+     AgentKind::kRnn, "none", 0.0, Mappo},
+    {"mappo_cadp", "CADP on MAPPO (the authors' CADP-PG actor on rMAPPO)", AgentKind::kCadp,
+     "none", 0.5, Mappo},
 };
+
+// on-policy's SMAC scripts per map (baselines-vd-pg 1.10, cadp-reference 5.6): 10M steps, the
+// CADP scripts' cadp_breakpoint 6M; our budget for combat/3m (not in the paper: docs/results.md).
+void ApplyMappoScenarioValues(absl::string_view scenario, RunConfig& c) {
+  c.t_max = 10000000;
+  c.pruning.start_t_env = 6000000;
+  if (scenario == "combat/5m_vs_6m") {
+    c.learner.ppo.epochs = 10;
+    c.learner.ppo.clip = 0.05;
+  } else if (scenario == "combat/corridor") {
+    c.learner.ppo.epochs = 5;
+    c.agent.recurrent = false;  // the `mappo` (MLP) script
+  } else if (scenario == "combat/3s5z_vs_3s6z") {
+    c.learner.ppo.epochs = 5;
+  } else if (scenario == "combat/3m") {
+    c.t_max = 1000000;
+    c.pruning.start_t_env = 400000;
+  } else if (scenario.substr(0, 7) == "matrix/") {
+    c.t_max = 100000;
+    c.pruning.start_t_env = 50000;
+    c.learner.ppo.rollout_length = 100;
+  }
+}
 
 // The paper's appendix B and figure budgets, per scenario.
 void ApplyScenarioValues(const PresetDef& p, absl::string_view scenario, RunConfig& c) {
@@ -110,7 +151,11 @@ absl::StatusOr<RunConfig> PresetConfig(absl::string_view preset, absl::string_vi
     c.t_max = 1050000;
     c.pruning.start_t_env = 700000;
     if (p.algorithm != nullptr) p.algorithm(c);
-    ApplyScenarioValues(p, scenario, c);
+    if (c.learner.name == "mappo") {
+      ApplyMappoScenarioValues(scenario, c);
+    } else {
+      ApplyScenarioValues(p, scenario, c);
+    }
     return c;
   }
   std::vector<std::string> names;

@@ -43,7 +43,7 @@ int64_t RunMemory::total() const { return replay_bytes + batch_bytes + parameter
 AlgorithmSetup MakeAlgorithmSetup(const RunConfig& c, const EnvironmentSpec& spec) {
   return AlgorithmSetup{.agent = c.agent, .mixer = c.mixer, .learner = c.learner,
                         .exploration = c.exploration, .pruning = c.pruning, .spec = spec,
-                        .seed = c.seed};
+                        .seed = c.seed, .parallel_envs = c.runner.parallel_envs};
 }
 
 RunMemory EstimateRunMemory(const RunConfig& c, const EnvironmentSpec& spec) {
@@ -462,8 +462,9 @@ absl::Status Run::Iterate() {
   context.policy = policy.get();
   ASSIGN_OR_RETURN(IterationResult result, algorithm_->Iterate(*runner_, context));
   const std::vector<EpisodeSummary>& episodes = result.episodes;
+  if (result.env_steps >= 0) t_env += result.env_steps;
   for (size_t i = 0; i < episodes.size(); ++i) {
-    t_env += episodes[i].length;
+    if (result.env_steps < 0) t_env += episodes[i].length;
     ++episode;
     ++window_.episodes;
     window_.wins += episodes[i].battle_won ? 1 : 0;

@@ -286,6 +286,29 @@ const std::vector<Field>& Fields() {
              })) {
       own.push_back(std::move(f));
     }
+    for (Field& f : ForAlgorithm(
+             "mappo",
+             {
+                 IntField("learner.ppo.rollout_length", CADP_M(learner.ppo.rollout_length)),
+                 IntField("learner.ppo.epochs", CADP_M(learner.ppo.epochs)),
+                 IntField("learner.ppo.num_mini_batch", CADP_M(learner.ppo.num_mini_batch)),
+                 DoubleField("learner.ppo.clip", CADP_M(learner.ppo.clip)),
+                 DoubleField("learner.ppo.entropy_coef", CADP_M(learner.ppo.entropy_coef)),
+                 DoubleField("learner.ppo.value_loss_coef", CADP_M(learner.ppo.value_loss_coef)),
+                 DoubleField("learner.ppo.huber_delta", CADP_M(learner.ppo.huber_delta)),
+                 DoubleField("learner.ppo.critic_lr", CADP_M(learner.ppo.critic_lr)),
+                 DoubleField("learner.ppo.adam_eps", CADP_M(learner.ppo.adam_eps)),
+                 DoubleField("learner.ppo.gae_lambda", CADP_M(learner.ppo.gae_lambda)),
+                 IntField("learner.ppo.chunk_length", CADP_M(learner.ppo.chunk_length)),
+                 BoolField("learner.ppo.agent_specific_state",
+                           CADP_M(learner.ppo.agent_specific_state)),
+                 BoolField("learner.ppo.death_mask", CADP_M(learner.ppo.death_mask)),
+                 BoolField("learner.ppo.value_active_masks", CADP_M(learner.ppo.value_active_masks)),
+                 BoolField("learner.ppo.policy_active_masks",
+                           CADP_M(learner.ppo.policy_active_masks)),
+             })) {
+      own.push_back(std::move(f));
+    }
     auto at = std::find_if(all->begin(), all->end(),
                            [](const Field& f) { return f.path == "learner.threads"; });
     all->insert(at + 1, own.begin(), own.end());
@@ -557,6 +580,13 @@ absl::Status ValidateRunConfig(const RunConfig& c) {
                                           c.learner.wqmix.central_embed_dim, 4096},
                                std::tuple{"learner.wqmix.central_hidden_dim",
                                           c.learner.wqmix.central_hidden_dim, 4096},
+                               std::tuple{"learner.ppo.rollout_length",
+                                          c.learner.ppo.rollout_length, 100000},
+                               std::tuple{"learner.ppo.epochs", c.learner.ppo.epochs, 1000},
+                               std::tuple{"learner.ppo.num_mini_batch",
+                                          c.learner.ppo.num_mini_batch, 4096},
+                               std::tuple{"learner.ppo.chunk_length", c.learner.ppo.chunk_length,
+                                          4096},
                                std::tuple{"learner.qtran.embed_dim", c.learner.qtran.embed_dim,
                                           4096},
                                std::tuple{"evaluation.test_episodes", c.evaluation.test_episodes,
