@@ -122,7 +122,8 @@ TEST(RunTest, TrainsToTMaxWithTheMetricsSchema) {
 // restored from a checkpoint produces exactly the learner losses of the run that never stopped.
 // Every logged value is compared but the wall-clock speeds.
 void ExpectRestoredRunIsBitIdentical(RunConfig c, const std::string& preset,
-                                     const std::string& tag) {
+                                     const std::string& tag,
+                                     const std::string& learner_key = "grad_norm") {
   c.checkpoint.include_replay = true;
   const std::string dir_a = TempDir("exact_a" + tag), dir_b = TempDir("exact_b" + tag);
   auto a = Run::Create("a", c, dir_a, preset);
@@ -163,7 +164,7 @@ void ExpectRestoredRunIsBitIdentical(RunConfig c, const std::string& preset,
           << key << " at t_env " << ma[i]["t_env"].number();
       ++compared;
     }
-    if (!ma[i]["grad_norm"].is_null()) ++learner_records;
+    if (!ma[i][learner_key].is_null()) ++learner_records;
   }
   EXPECT_GT(compared, 50);
   EXPECT_GT(learner_records, 5);
@@ -220,6 +221,54 @@ TEST(RunTest, WeightedQmixAndQtranTrainLogTheirLossesAndRestoreBitIdentically) {
     }
     EXPECT_TRUE(saw_learner);
     EXPECT_TRUE(saw_test);
+  }
+}
+
+// MAPPO's runs: the on-policy metrics by name, both CADP forwards evaluated, and a restore from a
+// checkpoint taken with the training environments in the middle of their episodes (replayed from
+// each episode's start) continues bit-identically.
+TEST(RunTest, MappoTrainsLogsItsLossesAndRestoresBitIdenticallyMidEpisode) {
+  for (const char* preset : {"mappo", "mappo_cadp"}) {
+    SCOPED_TRACE(preset);
+    RunConfig c = SmallConfig(2600);  // a record per 100-step iteration: 18 after the restore
+    RunConfig p = *PresetConfig(preset, "combat/3m");
+    c.agent = p.agent;
+    c.agent.hidden_dim = 16;
+    c.agent.attention_embed_dim = 8;
+    c.agent.attention_heads = 2;
+    c.mixer = p.mixer;
+    c.learner.name = p.learner.name;
+    c.learner.ppo = p.learner.ppo;
+    c.learner.ppo.rollout_length = 50;  // 100 steps per iteration: checkpoints cut episodes
+    c.learner.ppo.epochs = 2;
+    c.runner.parallel_envs = 2;
+    c.pruning.alpha = p.pruning.alpha;
+    ExpectRestoredRunIsBitIdentical(c, preset, preset, "policy_loss");
+    auto run = Run::Open(
+        "a", (fs::path(::testing::TempDir()) / (std::string("cadp_run_test_exact_a") + preset))
+                 .string());
+    ASSERT_TRUE(run.ok()) << run.status();
+    const bool cadp = std::string(preset) == "mappo_cadp";
+    bool saw_learner = false, saw_test = false, saw_pruning = false;
+    for (const Json& r : (*run)->Metrics()) {
+      if (!r["policy_loss"].is_null()) {
+        saw_learner = true;
+        for (const char* key : {"value_loss", "entropy", "ratio", "approx_kl", "clip_fraction",
+                                "actor_grad_norm", "critic_grad_norm"}) {
+          EXPECT_FALSE(r[key].is_null()) << key;
+        }
+        EXPECT_EQ(r["self_confidence"].is_null(), !cadp);
+        saw_pruning = saw_pruning || r["phase"].string() == "pruning";
+      }
+      // CADP(D) is evaluated beside CADP(C) (design section 2).
+      if (!r[cadp ? "test_d_battle_won_mean" : "test_battle_won_mean"].is_null()) {
+        saw_test = true;
+        EXPECT_EQ(r["test_c_battle_won_mean"].is_null(), !cadp);
+      }
+    }
+    EXPECT_TRUE(saw_learner);
+    EXPECT_TRUE(saw_test);
+    EXPECT_EQ(saw_pruning, cadp);
   }
 }
 
