@@ -104,5 +104,65 @@ TEST(RunLearningTest, CadpOn3mWinsAndPrunesToTheIdentity) {
   EXPECT_GE(d_won, bar) << "CADP(D) against focus-fire";
 }
 
+// MAPPO (issue 13) on combat/3m, seed 1, with more updates per step than the preset (rollouts of
+// 100 steps, actor lr 1e-3) so that it learns within the label's budget:
+//   - mappo, 30k steps: the last two evaluations win at least 0.3 more often than random play;
+//   - mappo_cadp, 60k steps with pruning from 25k (alpha 10): self_confidence above 0.95 at the
+//     end, CADP(D) within 0.1 of CADP(C) over the last two evaluations, both beating random.
+// Measured (seeds 1 / 2, 32 test episodes): mappo last two 0.55 / 0.72 (random 0); mappo_cadp C
+// 0.95 / 1.0, D 0.92 / 0.94, self_confidence 0.987 / 0.989; about 10 s and 25 s on the faster CPU.
+std::vector<Json> RunMappo(const char* preset, int64_t t_max) {
+  RunConfig c = *PresetConfig(preset, "combat/3m");
+  c.t_max = t_max;
+  c.seed = 1;
+  c.learner.ppo.rollout_length = 100;
+  c.learner.lr = 1e-3;
+  c.pruning.start_t_env = 25000;
+  c.pruning.alpha = 10.0;
+  c.evaluation.test_interval = 10000;
+  c.evaluation.test_episodes = 32;
+  const auto dir = std::filesystem::path(::testing::TempDir()) / ("cadp_run_learning_" +
+                                                                  std::string(preset));
+  std::filesystem::remove_all(dir);
+  auto run = Run::Create("learn", c, dir.string(), preset);
+  EXPECT_TRUE(run.ok()) << run.status();
+  if (!run.ok()) return {};
+  EXPECT_TRUE((*run)->Start().ok());
+  EXPECT_TRUE((*run)->Wait(absl::Minutes(20)));  // a hang guard, not a speed bar
+  EXPECT_EQ((*run)->status().state, RunState::kCompleted) << (*run)->status().error;
+  return (*run)->Metrics();
+}
+
+// The mean of `key` over the last two records that have it (-1 when fewer than two do).
+double LastTwo(const std::vector<Json>& metrics, const char* key) {
+  std::vector<double> values;
+  for (const Json& r : metrics) {
+    if (!r[key].is_null()) values.push_back(r[key].number());
+  }
+  if (values.size() < 2) return -1;
+  return (values[values.size() - 2] + values.back()) / 2;
+}
+
+TEST(RunLearningTest, MappoBeatsRandomAndCadpMappoPrunesToTheIdentity) {
+  auto random = combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
+  ASSERT_TRUE(random.ok()) << random.status();
+  const std::vector<Json> plain = RunMappo("mappo", 30000);
+  const double won = LastTwo(plain, "test_battle_won_mean");
+  std::cout << "mappo: test win rate " << won << ", random " << random->win_rate << "\n";
+  EXPECT_GE(won, random->win_rate + 0.3);
+
+  const std::vector<Json> cadp = RunMappo("mappo_cadp", 60000);
+  ASSERT_FALSE(cadp.empty());
+  const double c_won = LastTwo(cadp, "test_c_battle_won_mean");
+  const double d_won = LastTwo(cadp, "test_d_battle_won_mean");
+  const double self_confidence = cadp.back()["self_confidence"].number();
+  std::cout << "mappo_cadp: test win rate C " << c_won << " D " << d_won << ", self_confidence "
+            << self_confidence << "\n";
+  EXPECT_GT(self_confidence, 0.95);
+  EXPECT_NEAR(d_won, c_won, 0.1);
+  EXPECT_GE(c_won, random->win_rate + 0.3);
+  EXPECT_GE(d_won, random->win_rate + 0.3);
+}
+
 }  // namespace
 }  // namespace cadp
