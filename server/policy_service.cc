@@ -204,6 +204,9 @@ grpc::ServerUnaryReactor* PolicyServiceImpl::ExportPolicy(grpc::CallbackServerCo
     layout->set_hidden_dim(c.hidden_dim);
     layout->set_attention_heads(c.attention_heads);
     layout->set_attention_embed_dim(c.attention_embed_dim);
+    const bool mappo = c.architecture == AgentArchitecture::kMappo;
+    layout->set_architecture(mappo ? "mappo" : "pymarl");
+    layout->set_recurrent(mappo && c.recurrent);
     response->set_t_env(run->status().t_env);
     return absl::OkStatus();
   });

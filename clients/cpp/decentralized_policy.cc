@@ -32,6 +32,14 @@ absl::StatusOr<DecentralizedPolicy> DecentralizedPolicy::FromExport(
     return absl::InvalidArgumentError(absl::StrCat("policy layout: advice_path '", l.advice_path(),
                                                    "' is neither head nor recurrent"));
   }
+  if (l.architecture() == "mappo") {
+    config.architecture = AgentArchitecture::kMappo;
+    config.recurrent = l.recurrent();
+  } else if (!l.architecture().empty() && l.architecture() != "pymarl") {
+    return absl::InvalidArgumentError(absl::StrCat("policy layout: architecture '",
+                                                   l.architecture(),
+                                                   "' is neither pymarl nor mappo"));
+  }
   config.hidden_dim = l.hidden_dim();
   config.attention_heads = l.attention_heads();
   config.attention_embed_dim = l.attention_embed_dim();
@@ -62,7 +70,10 @@ absl::StatusOr<DecentralizedPolicy> DecentralizedPolicy::FromExport(
     if (!has_keys) tensors.push_back({"att.tokeys.weight", values->shape, zeros});
   }
   ASSIGN_OR_RETURN(std::shared_ptr<const Policy> policy,
-                   Policy::Create(config, input, std::move(tensors)));
+                   Policy::Create(config, input, std::move(tensors),
+                                  config.architecture == AgentArchitecture::kMappo
+                                      ? ActionOutput::kLogits
+                                      : ActionOutput::kValues));
   DecentralizedPolicy out(std::move(policy), l, exported.t_env);
   out.Reset(1);
   return out;

@@ -64,7 +64,7 @@ def test_presets_are_listed(trained):
     _, client, _ = trained
     names = [p["name"] for p in client.presets()]
     for name in ("qmix_cadp", "vdn_cadp", "qplex_cadp", "qmix", "vdn", "qplex", "iql", "ow_qmix",
-                 "cw_qmix", "qtran"):
+                 "cw_qmix", "qtran", "mappo", "mappo_cadp"):
         assert name in names
     qmix_cadp = next(p for p in client.presets() if p["name"] == "qmix_cadp")
     assert qmix_cadp["config"]["agent"]["kind"] == "AGENT_KIND_CADP"
@@ -255,6 +255,55 @@ def test_weighted_qmix_and_qtran_train_act_and_export(trained, preset, tmp_path)
     policy.reset(1)
     served = run.act_session("export-" + preset, obs, reset=True, q_values=True)
     np.testing.assert_allclose(policy.q_values(obs), served.q_values, rtol=1e-4, atol=1e-5)
+
+
+# Issue 13: MAPPO and CADP-MAPPO run through the same service: each trains on rollouts, logs
+# on-policy's metrics by name, acts with action probabilities (sampling by default) and exports
+# its actor, whose numpy forward gives the served logits.
+@pytest.mark.parametrize("preset", ["mappo", "mappo_cadp"])
+def test_mappo_trains_acts_and_exports(trained, preset, tmp_path):
+    _, client, _ = trained
+    overrides = {"agent.hidden_dim": 16, "agent.attention_embed_dim": 8,
+                 "agent.attention_heads": 2, "runner.parallel_envs": 2,
+                 "learner.ppo.rollout_length": 100, "learner.ppo.epochs": 2, "t_max": 1600,
+                 "pruning.start_t_env": 800, "evaluation.test_interval": 800,
+                 "evaluation.test_episodes": 2, "log_interval_t_env": 200}
+    run = client.create_run(preset, "combat/3m", overrides=overrides, start=True)
+    info = run.wait(timeout=300)
+    assert info["state"] == "COMPLETED", info
+    config = run.config()
+    assert config["learner"]["name"] == "mappo"
+    assert config["agent"]["architecture"] == "AGENT_ARCHITECTURE_MAPPO"
+    keys = set().union(*run.metrics())
+    assert {"policy_loss", "value_loss", "entropy", "ratio", "approx_kl", "clip_fraction",
+            "actor_grad_norm", "critic_grad_norm"} <= keys, keys
+    cadp = preset == "mappo_cadp"
+    assert ("self_confidence" in keys) == cadp
+    assert ("test_d_battle_won_mean" in keys) == cadp
+    with client.create_environments("combat/3m", seed=5) as envs:
+        envs.reset()
+        r = run.act(envs, mode="d", action_probs=True)
+        assert r.actions.shape == (1, 3) and r.action_probs.shape == (1, 3, 9)
+        np.testing.assert_allclose(r.action_probs.sum(-1), 1.0, rtol=1e-5)
+        if cadp:
+            attention = run.act(envs, mode="c", attention=True).attention
+            assert attention.shape == (1, 2, 3, 3)
+    path = run.export(str(tmp_path / ("%s.npz" % preset)))
+    policy = DecentralizedPolicy(path)
+    assert policy.layout["architecture"] == "mappo" and policy.layout["recurrent"]
+    assert "act.action_out.linear.weight" in policy.tensors
+    assert "att.toqueries.weight" not in policy.tensors
+    obs_seq = np.random.default_rng(3).uniform(-1, 1, size=(6, 3, 30)).astype(np.float32)
+    policy.reset(1)
+    for t, obs in enumerate(obs_seq):
+        # The served policy's distribution (every action available) against the numpy logits'.
+        served = run.act_session("export-" + preset, obs[None], reset=(t == 0),
+                                 selection="sample", action_probs=True)
+        logits = policy.q_values(obs[None])
+        probs = np.exp(logits - logits.max(-1, keepdims=True))
+        probs /= probs.sum(-1, keepdims=True)
+        np.testing.assert_allclose(probs, served.action_probs, rtol=1e-4, atol=1e-6)
+        policy.last_actions = served.actions.astype(np.int64)
 
 
 def test_a_shortened_run_gets_the_preset_schedule_in_proportion(trained):

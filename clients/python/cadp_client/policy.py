@@ -26,6 +26,9 @@ class DecentralizedPolicy:
     v_i = att.tovalues x_i (the confidence is the identity) on the `head` path
     (Q = fc_last.2 ReLU(fc_last.0 ReLU(fc_inter.0 [h; m]))) or the `recurrent` path
     (h = GRU([e; m], h); Q = fc_last.2 ReLU(fc_last.0 h)); RNN agents: Q = fc2 h.
+    A MAPPO actor (layout architecture "mappo") gives the logits of its policy in place of Q
+    (_mappo_logits); act() then takes the most probable available action, on-policy's
+    deterministic evaluation.
     """
 
     def __init__(self, path: str):
@@ -61,9 +64,9 @@ class DecentralizedPolicy:
             parts.append(np.broadcast_to(np.eye(n, dtype=np.float32), (e, n, n)))
         return np.concatenate(parts, axis=-1)
 
-    def _gru(self, x, h):
-        gi = self._linear_raw(x, "rnn.weight_ih", "rnn.bias_ih")
-        gh = self._linear_raw(h, "rnn.weight_hh", "rnn.bias_hh")
+    def _gru(self, x, h, prefix="rnn.", suffix=""):
+        gi = self._linear_raw(x, prefix + "weight_ih" + suffix, prefix + "bias_ih" + suffix)
+        gh = self._linear_raw(h, prefix + "weight_hh" + suffix, prefix + "bias_hh" + suffix)
         H = self.hidden_dim
         r = _sigmoid(gi[..., :H] + gh[..., :H])
         z = _sigmoid(gi[..., H:2 * H] + gh[..., H:2 * H])
@@ -82,6 +85,8 @@ class DecentralizedPolicy:
         if obs.shape[0] != self.hidden.shape[0]:
             self.reset(obs.shape[0])
         x = self.inputs(obs)
+        if self.layout.get("architecture", "pymarl") == "mappo":
+            return self._mappo_logits(x)
         e = _relu(self._linear("fc1", x))
         if self.layout["agent_kind"] == "rnn":
             self.hidden = self._gru(e, self.hidden)
@@ -94,6 +99,26 @@ class DecentralizedPolicy:
             self.hidden = self._gru(e, self.hidden)
             u = _relu(self._linear("fc_inter.0", np.concatenate([self.hidden, m], -1)))
         return self._linear("fc_last.2", _relu(self._linear("fc_last.0", u)))
+
+    def _layer_norm(self, name, x):
+        mean = x.mean(-1, keepdims=True)
+        var = ((x - mean) ** 2).mean(-1, keepdims=True)
+        return (x - mean) / np.sqrt(var + 1e-5) * self.tensors[name + ".weight"] + \
+            self.tensors[name + ".bias"]
+
+    def _mappo_logits(self, x):
+        """on-policy's R_Actor (and the authors' CADP-PG actor with its own values as the advice,
+        use_att_v): the MLPBase, the GRU with its output LayerNorm, the action head."""
+        f = self._layer_norm("base.feature_norm", x)
+        f = self._layer_norm("base.mlp.fc1.2", _relu(self._linear("base.mlp.fc1.0", f)))
+        f = self._layer_norm("base.mlp.fc2.0.2", _relu(self._linear("base.mlp.fc2.0.0", f)))
+        if self.layout["recurrent"]:
+            self.hidden = self._gru(f, self.hidden, "rnn.rnn.", "_l0")
+            f = self._layer_norm("rnn.norm", self.hidden)
+        if self.layout["agent_kind"] == "cadp":
+            a = _relu(self._linear("fc1", self._linear("att.tovalues", x)))
+            f = self._linear("fc2", np.concatenate([f, a], -1))
+        return self._linear("act.action_out.linear", f)
 
     def act(self, obs, avail_actions=None) -> np.ndarray:
         """Greedy actions [E, N] (or [N] for a single environment's [N, O] observations) over the

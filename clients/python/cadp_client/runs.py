@@ -283,7 +283,9 @@ class Run:
                   "input_size": l.input_size, "agent_kind": l.agent_kind,
                   "advice_path": l.advice_path, "hidden_dim": l.hidden_dim,
                   "attention_heads": l.attention_heads,
-                  "attention_embed_dim": l.attention_embed_dim, "t_env": r.t_env}
+                  "attention_embed_dim": l.attention_embed_dim,
+                  "architecture": l.architecture or "pymarl", "recurrent": l.recurrent,
+                  "t_env": r.t_env}
         arrays["__layout__"] = np.frombuffer(json.dumps(layout).encode(), np.uint8)
         with open(path, "wb") as f:
             np.savez(f, **arrays)
