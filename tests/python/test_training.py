@@ -1,7 +1,9 @@
 """TrainingService and PolicyService end to end: the real server, the Python client, runs that
 train, pause, resume, survive SIGKILL, act in both modes, expose attention and export a policy
 that runs without the server."""
+import json
 import signal
+import subprocess
 import threading
 import time
 
@@ -11,7 +13,7 @@ import pytest
 
 from cadp_client import CadpError, Client
 from cadp_client.policy import DecentralizedPolicy
-from conftest import ServerProcess, wait_until
+from conftest import CADPCTL, ServerProcess, wait_until
 
 # Tiny networks and batches: runs of a few thousand steps finish in about a second.
 TINY = {"learner.batch_size": 4, "learner.buffer_size": 64, "agent.hidden_dim": 16,
@@ -304,6 +306,20 @@ def test_mappo_trains_acts_and_exports(trained, preset, tmp_path):
         probs /= probs.sum(-1, keepdims=True)
         np.testing.assert_allclose(probs, served.action_probs, rtol=1e-4, atol=1e-6)
         policy.last_actions = served.actions.astype(np.int64)
+    # The C++ DecentralizedPolicy (cadpctl policy-q, no server) runs the same file to the same
+    # logits, with its own greedy choices as the last actions.
+    record = {"steps": [{"observations": o.ravel().tolist(), "avail_actions": [1] * 27}
+                        for o in obs_seq]}
+    forward = subprocess.run([CADPCTL, "policy-q", path], input=json.dumps(record),
+                             capture_output=True, text=True, timeout=60)
+    assert forward.returncode == 0, forward.stderr
+    local = json.loads(forward.stdout)
+    numpy_policy = DecentralizedPolicy(path)
+    for t, obs in enumerate(obs_seq):
+        logits = numpy_policy.q_values(obs[None])
+        np.testing.assert_allclose(np.array(local["q_values"][t]).reshape(logits.shape), logits,
+                                   rtol=1e-4, atol=1e-5)
+        numpy_policy.last_actions = np.array(local["actions"][t], np.int64).reshape(1, 3)
 
 
 def test_a_shortened_run_gets_the_preset_schedule_in_proportion(trained):
