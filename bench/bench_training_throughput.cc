@@ -9,8 +9,12 @@
 //   default   this build's GEMM backend and learner.threads resolved as CreateRun does (the
 //             learner thread cap: the machine's hardware threads);
 //   two_runs  two runs of one learner thread each, side by side (the campaign's alternative to
-//             one two-thread run); their env steps/s summed.
-// Env steps/s counts from the first to the last episode end seen in each window.
+//             one two-thread run); their env steps/s summed;
+//   mappo_cadp the mappo_cadp preset on the scenario (on-policy rollouts of 8 x 400 steps and
+//             their PPO epochs; issue 13), its learner threads as CreateRun resolves them.
+// Env steps/s counts from the first to the last episode end seen in each window; for mappo_cadp,
+// whose iterations are a whole rollout and its update (seconds each), from the resume to the end
+// of the iteration the pause waits for.
 //
 // Between the windows, in the same turns: a learner step of the default configuration on a batch
 // of real episodes (played by an EpisodeRunner with epsilon 1, as a fresh run's are), timed
@@ -23,8 +27,8 @@
 // Usage: bench_training_throughput [scenario=combat/5m_vs_6m] [seconds=S (default 60)]
 //        [rounds=R (default 4)]
 // Last line: scenario=X env_steps_per_s=A baseline_env_steps_per_s=B ratio=A/B
-// two_runs_env_steps_per_s=E learner_ms=C learner_floor_ms=D floor_ratio=D/C
-// gemm_thread_scaling=G threads=T
+// two_runs_env_steps_per_s=E mappo_cadp_env_steps_per_s=M mappo_ratio=M/A learner_ms=C
+// learner_floor_ms=D floor_ratio=D/C gemm_thread_scaling=G threads=T
 #include <unistd.h>
 
 #include <algorithm>
@@ -74,12 +78,24 @@ struct Config {
   std::string name;
   std::vector<std::unique_ptr<Run>> runs;
   bool eigen = false;  // the GEMM override while it runs
+  bool whole_iterations = false;  // measured from the resume to the end of the last iteration
   double steps = 0, seconds = 0;
 };
 
 // Resumes the configuration's runs for `window` seconds and adds up env steps from the first to
 // the last episode end each run shows in that time.
 void Measure(Config& c, double window) {
+  if (c.whole_iterations) {
+    const int64_t t0 = c.runs[0]->status().t_env;
+    const double s0 = NowS();
+    Check(c.runs[0]->Resume(), "Resume");
+    std::this_thread::sleep_for(std::chrono::duration<double>(window));
+    Check(c.runs[0]->Pause(), "Pause");
+    c.runs[0]->Wait();  // the pause takes effect after the running iteration
+    c.steps += static_cast<double>(c.runs[0]->status().t_env - t0);
+    c.seconds += NowS() - s0;
+    return;
+  }
   nn::OverrideGemmBackend(c.eigen ? std::optional(nn::GemmBackend::kEigen) : std::nullopt);
   for (auto& r : c.runs) Check(r->Resume(), "Resume");
   struct Seen {  // episode ends seen in this window
@@ -120,8 +136,8 @@ void Measure(Config& c, double window) {
 }
 
 std::unique_ptr<Run> MakeRun(const RunConfig& config, const std::string& dir,
-                             const std::string& id) {
-  auto run = Run::Create(id, config, (fs::path(dir) / id).string(), "qmix_cadp");
+                             const std::string& id, const std::string& preset = "qmix_cadp") {
+  auto run = Run::Create(id, config, (fs::path(dir) / id).string(), preset);
   Check(run.status(), "Run::Create");
   Check((*run)->Start(), "Start");
   // Warm-up: a replay buffer holding a batch of real episodes, and a few learner steps taken.
@@ -186,7 +202,7 @@ int Main(int argc, char** argv) {
       (fs::temp_directory_path() / ("bench_training_throughput_" + std::to_string(::getpid())))
           .string();
   fs::create_directories(dir);
-  std::vector<Config> configs(3);
+  std::vector<Config> configs(4);
   {
     RunConfig c = base;
     c.learner.threads = 1;
@@ -210,6 +226,18 @@ int Main(int argc, char** argv) {
     configs[2].runs.push_back(MakeRun(c, dir, "side_a"));
     c.seed = base.seed + 1;
     configs[2].runs.push_back(MakeRun(c, dir, "side_b"));
+  }
+  {
+    auto mappo = PresetConfig("mappo_cadp", scenario);
+    Check(mappo.status(), "PresetConfig");
+    RunConfig c = *mappo;
+    c.t_max = base.t_max;
+    c.evaluation.test_interval = base.evaluation.test_interval;
+    c.checkpoint = base.checkpoint;
+    c.learner.threads = 0;
+    configs[3].name = "mappo_cadp";
+    configs[3].whole_iterations = true;
+    configs[3].runs.push_back(MakeRun(c, dir, "mappo_cadp", "mappo_cadp"));
   }
 
   // The learner-step probe: the default configuration's learner on real episodes.
@@ -293,6 +321,7 @@ int Main(int argc, char** argv) {
   const double a = configs[1].seconds > 0 ? configs[1].steps / configs[1].seconds : 0;
   const double b = configs[0].seconds > 0 ? configs[0].steps / configs[0].seconds : 0;
   const double e = configs[2].seconds > 0 ? configs[2].steps / configs[2].seconds : 0;
+  const double mp = configs[3].seconds > 0 ? configs[3].steps / configs[3].seconds : 0;
   // The fastest step, as the floor's rates are the fastest timings: on a machine shared with
   // other jobs both are then the least disturbed figures (the median is printed beside).
   const double lms = *std::min_element(learner_ms.begin(), learner_ms.end());
@@ -303,10 +332,11 @@ int Main(int argc, char** argv) {
       floor_1_ms, flops / floor_1_ms * 1e-6);
   std::printf(
       "scenario=%s env_steps_per_s=%.1f baseline_env_steps_per_s=%.1f ratio=%.2f "
-      "two_runs_env_steps_per_s=%.1f learner_ms=%.2f learner_floor_ms=%.2f floor_ratio=%.2f "
-      "gemm_thread_scaling=%.2f threads=%d\n",
-      scenario.c_str(), a, b, b > 0 ? a / b : 0.0, e, lms, floor_ms, floor_ms / lms,
-      floor_1_ms / floor_ms, threads);
+      "two_runs_env_steps_per_s=%.1f mappo_cadp_env_steps_per_s=%.1f mappo_ratio=%.2f "
+      "learner_ms=%.2f learner_floor_ms=%.2f floor_ratio=%.2f gemm_thread_scaling=%.2f "
+      "threads=%d\n",
+      scenario.c_str(), a, b, b > 0 ? a / b : 0.0, e, mp, a > 0 ? mp / a : 0.0, lms, floor_ms,
+      floor_ms / lms, floor_1_ms / floor_ms, threads);
   configs.clear();  // closes the runs before their directory goes
   std::error_code ec;
   fs::remove_all(dir, ec);
