@@ -88,7 +88,7 @@ WALL_CLOCK_KEYS = ("env_steps_per_s", "learner_steps_per_s")
 BACKBONES = {"qmix": "QMIX", "vdn": "VDN", "qplex": "QPLEX", "none": "IQL"}
 # Algorithms other than the q_learner name the method themselves (learner.name; Weighted QMIX by
 # its weighting), whatever mixer they hold.
-METHODS = {"qtran_learner": "QTRAN"}
+METHODS = {"qtran_learner": "QTRAN", "mappo": "MAPPO"}
 WQMIX_METHODS = {"WQMIX_WEIGHTING_OPTIMISTIC": "OW-QMIX", "WQMIX_WEIGHTING_CENTRAL": "CW-QMIX"}
 
 
@@ -103,7 +103,7 @@ def mixer_name(config):
 
 def backbone_name(config):
     """The table's name of a run's value-decomposition method: the mixer's for the q_learner
-    (QMIX, VDN, QPLEX, IQL), else the algorithm's (QTRAN, OW-QMIX, CW-QMIX)."""
+    (QMIX, VDN, QPLEX, IQL), else the algorithm's (QTRAN, OW-QMIX, CW-QMIX, MAPPO)."""
     learner = config.get("learner", {})
     name = learner.get("name", "q_learner")
     if name == "max_q_learner":
