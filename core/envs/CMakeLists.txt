@@ -7,6 +7,7 @@ add_library(cadp_envs
 target_link_libraries(cadp_envs PUBLIC cadp_util absl::span absl::flat_hash_map absl::inlined_vector absl::synchronization absl::time)
 cadp_warnings(cadp_envs)
 add_subdirectory(combat)
+add_subdirectory(football)
 
 if(CADP_BUILD_TESTS)
   # The shared harness every registered scenario runs.

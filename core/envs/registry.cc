@@ -10,6 +10,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
 #include "core/envs/combat/combat_env.h"
+#include "core/envs/football/football_env.h"
 #include "core/envs/matrix/matrix_games.h"
 #include "core/util/logging.h"
 
@@ -39,6 +40,7 @@ Registry& Builtins() {
   absl::call_once(once, [] {
     RegisterMatrixScenarios();
     RegisterCombatScenarios();
+    RegisterFootballScenarios();
   });
   return Storage();
 }
