@@ -265,8 +265,9 @@ class FootballEnv final : public Environment {
   EndFlags end_;
   // A shot or pass bound for the right goal (R8's save logic).
   bool bound_for_goal_ = false;
-  float bound_time_ = 0;   // s since the ball was first seen bound for goal
-  float shot_age_ = 1e9f;  // s since the last shot was kicked
+  float bound_time_ = 0;      // s since the ball was first seen bound for goal
+  float bound_keeper_y_ = 0;  // the keeper's Y at that moment
+  float shot_age_ = 1e9f;     // s since the last shot was kicked
   // Ball prediction at 0.1 s intervals (R4's magnet, R8) and each player's intercept.
   static constexpr int kHorizon = 30;
   std::array<float, kHorizon> pred_x_{}, pred_y_{}, pred_z_{};

@@ -656,6 +656,7 @@ void FootballEnv::Substep(int k) {
       const float t = (kGoalLineX - ball_.x) / ball_.vx;
       bound = t < 4.0f && std::abs(ball_.y + ball_.vy * t) < 4.3f;
     }
+    if (bound && !bound_for_goal_) bound_keeper_y_ = players_[right_player(0)].y;
     bound_time_ = bound ? bound_time_ + kDt : 0;
     bound_for_goal_ = bound;
     if (bound) {
@@ -793,9 +794,11 @@ void FootballEnv::KeeperSave() {
   const float t = (kp.x - x0) / std::max(ball_.x - x0, 1e-6f);
   const float yc = ball_.y - ball_.vy * kDt * (1.0f - t);
   const float zc = ball_.z - ball_.vz * kDt * (1.0f - t);
-  // R8's reach: 0.9 m standing, up to 3.5 m with a full dive after 0.6 s of warning.
-  const float reach = 0.9f + 2.6f * Clamp01((bound_time_ - 0.25f) / 0.35f);
-  if (std::abs(yc - kp.y) > reach || zc >= 2.4f) return;
+  // R8's reach [DES, calibrated with T4]: 2 m for a ball on him within 0.2 s (a reflex dive),
+  // growing to 3.1 m with 0.8 s of warning, measured from where he stood when the ball was first
+  // bound for goal (his run towards the path is the dive's approach, not extra reach).
+  const float reach = 2.0f + 1.1f * Clamp01((bound_time_ - 0.2f) / 0.6f);
+  if (std::abs(yc - bound_keeper_y_) > reach || zc >= 2.4f) return;
   const float speed = std::sqrt(ball_.vx * ball_.vx + ball_.vy * ball_.vy + ball_.vz * ball_.vz);
   if (speed < 18.0f || shot_age_ > 1.0f) {
     TakeOwnership(k);  // a catch: the right team has the ball

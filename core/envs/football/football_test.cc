@@ -456,6 +456,71 @@ TEST(FootballScriptedTest, T3RunAtGoalAndShoot) {
               c.win_rate());
 }
 
+// T4's custom start: agent 0 walks at goal with the ball from (x, y) m, nobody else near, our
+// keeper's opponent on his line; the stick turns to `stick` and he shoots. The goal rate.
+double KeeperTrial(float x, float y, const std::vector<int>& sticks, int episodes, uint64_t seed) {
+  auto env = Make(k3v1, seed);
+  Rng rng(seed);
+  int goals = 0;
+  for (int e = 0; e < episodes; ++e) {
+    env->Reset();
+    EXPECT_TRUE(env->Step({kIdle, kIdle, kIdle}).ok());  // the kick-off step
+    auto players = env->mutable_players();
+    const int a = env->agent_player(0);
+    players[env->right_player(1)].x = -58;  // the centre-back far away
+    players[env->right_player(1)].y = 38;
+    players[env->agent_player(1)].x = 5;
+    players[env->agent_player(1)].y = 30;
+    players[env->agent_player(2)].x = 5;
+    players[env->agent_player(2)].y = -30;
+    players[a].x = x;
+    players[a].y = y;
+    const float gx = 55 - x, gy = -y, gd = std::hypot(gx, gy);
+    players[a].vx = 5 * gx / gd;
+    players[a].vy = 5 * gy / gd;
+    players[a].fx = gx / gd;
+    players[a].fy = gy / gd;
+    players[a].direction = kRight;
+    env->SetOwnerForTest(a);
+    const int stick = sticks[rng.UniformInt(sticks.size())];
+    std::vector<std::vector<int32_t>> plan = {{stick, kIdle, kIdle}, {kShot, kIdle, kIdle}};
+    for (int step = 0;; ++step) {
+      auto r = env->Step(step < 2 ? plan[step] : std::vector<int32_t>{kIdle, kIdle, kIdle});
+      EXPECT_TRUE(r.ok());
+      if (r->terminated) {
+        goals += r->info.Won(env->spec());
+        break;
+      }
+      // After the shot the episode goes on; the first end decides the trial (a rebound that
+      // nobody claims runs into the time limit).
+    }
+  }
+  return static_cast<double>(goals) / episodes;
+}
+
+// T4: the keeper's reach against walking shots from 11 m and 20 m, central (section 17; the
+// keeper's calibration: R8's reach was fitted to these two).
+TEST(FootballScriptedTest, T4KeeperAgainstCentralShots) {
+  const double near = KeeperTrial(44.5f, 0, {kTopRight, kBottomRight}, 1000, 1);
+  const double far = KeeperTrial(35.5f, 0, {kTopRight, kBottomRight}, 1000, 2);
+  std::printf("T4 keeper: 11 m %.3f, 20 m %.3f\n", near, far);
+  EXPECT_GE(near, 0.60);
+  EXPECT_LE(near, 0.80);
+  EXPECT_GE(far, 0.10);
+  EXPECT_LE(far, 0.30);
+}
+
+// T4's tight angle (x = 47, y = +-14 m): 5-20%. Not met yet: about 35% score (the keeper
+// starts on the line's centre and is still drifting to the near post when the shot comes; the
+// shot aims inside him). Open (FOOTBALL_STATUS.md).
+TEST(FootballScriptedTest, DISABLED_T4KeeperAgainstTightAngles) {
+  const double a = KeeperTrial(47, 14, {kTopRight}, 500, 3);
+  const double b = KeeperTrial(47, -14, {kBottomRight}, 500, 4);
+  std::printf("T4 keeper: tight angle %.3f / %.3f\n", a, b);
+  EXPECT_GE(0.5 * (a + b), 0.05);
+  EXPECT_LE(0.5 * (a + b), 0.20);
+}
+
 // T9's T3 > T1. Not met yet: the sprinting carrier runs straight into the pressing centre-back
 // on the x axis and loses the ball in every episode (0 of 1000), while random play scores about
 // 1% with early shots. Calibration is open (FOOTBALL_STATUS.md).
