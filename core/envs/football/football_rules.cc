@@ -149,7 +149,9 @@ float FootballEnv::Pressure(int p) const {
 void FootballEnv::PredictBall() {
   Ball b = ball_;
   for (int k = 0; k < kHorizon; ++k) {
-    for (int s = 0; s < kSubsteps; ++s) IntegrateBall(b);
+    // A ball at rest on the grass stays there: no need to integrate it further.
+    const bool resting = b.vx == 0 && b.vy == 0 && b.z <= kBallRadius && b.vz <= 0.001f;
+    for (int s = 0; s < kSubsteps && !resting; ++s) IntegrateBall(b);
     pred_x_[k] = b.x;
     pred_y_[k] = b.y;
     pred_z_[k] = b.z;
@@ -576,7 +578,8 @@ void FootballEnv::IntegrateBall(Ball& b) {
   }
   if (b.z < kBallRadius + 0.025f) {
     // Grass contact fades out over 0.025 m of clearance.
-    const float g = std::pow(Clamp01(1.0f - (b.z - kBallRadius) / 0.025f), 0.7f);
+    const float contact = Clamp01(1.0f - (b.z - kBallRadius) / 0.025f);
+    const float g = contact >= 1.0f ? 1.0f : std::pow(contact, 0.7f);
     float vh = std::sqrt(b.vx * b.vx + b.vy * b.vy);
     if (vh > 0) {
       const float nh = std::max(vh - 0.04f * g * vh * vh * kDt - 1.6f * g * kDt, 0.0f);

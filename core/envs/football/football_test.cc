@@ -521,6 +521,68 @@ TEST(FootballScriptedTest, DISABLED_T4KeeperAgainstTightAngles) {
   EXPECT_LE(0.5 * (a + b), 0.20);
 }
 
+// T5's "pass then shoot" in 3 vs 1: the carrier waits for the centre-back to commit, then
+// short-passes towards the side away from him, whose receiver has started his diagonal run; he
+// carries the ball on the diagonal to goal until 14 m out (at most 6 steps) and shoots, the stick
+// turned to the far post; the third attacker runs in.
+struct PassThenShoot {
+  int receiver = -1;  // agent
+  int carried = 0;
+  int shoot_at = -1;  // the carried step at which he turns the stick, then shoots
+  void operator()(const FootballEnv& env, int step, Rng&, std::vector<int32_t>& a) {
+    if (step == 0) {
+      receiver = -1;
+      carried = 0;
+      shoot_at = -1;
+    }
+    std::fill(a.begin(), a.end(), kIdle);
+    const Player& cb = env.players()[env.right_player(1)];
+    const Player& carrier = env.players()[env.agent_player(0)];
+    if (receiver < 0) {
+      // Agent 2 is on top (y < 0), agent 1 below; pass to the one further from the CB.
+      const int free = cb.y >= carrier.y ? 2 : 1;
+      if (step >= 3) a[free] = free == 2 ? kBottomRight : kTopRight;  // starts his run
+      if (step == 3) a[0] = free == 2 ? kTopRight : kBottomRight;
+      if (step == 4) a[0] = kShortPass;
+      if (step == 5) receiver = free;
+      return;
+    }
+    const int p = env.agent_player(receiver);
+    const Player& r = env.players()[p];
+    const int other = 3 - receiver;
+    a[other] = kRight;
+    if (env.owner() == p) ++carried;
+    const bool top = r.y < 0;
+    if (shoot_at < 0 && carried > 0 && (std::hypot(55.0f - r.x, r.y) < 14.0f || carried >= 6)) {
+      shoot_at = carried;
+    }
+    if (carried == 0) {
+      a[receiver] = top ? kBottomRight : kTopRight;  // the magnet brings him onto the ball
+    } else if (shoot_at < 0) {
+      a[receiver] = r.y < -2 ? kBottomRight : r.y > 2 ? kTopRight : kRight;
+    } else if (carried == shoot_at) {
+      a[receiver] = top ? kBottom : kTop;  // the stick towards the far post
+    } else if (carried == shoot_at + 1) {
+      a[receiver] = kShot;
+    }
+  }
+};
+
+// Target 35-60%. Not met yet: about 4% (1000 episodes), with possession lost in about 65% of
+// them: the centre-back turns onto the receiver and tackles him during the carry, and the
+// rushing keeper saves most of the rest. Calibration is open (FOOTBALL_STATUS.md).
+TEST(FootballScriptedTest, DISABLED_T5PassThenShoot) {
+  PassThenShoot policy;
+  const Stats a = Play(
+      k3v1,
+      [&](const FootballEnv& e, int s, Rng& r, std::vector<int32_t>& x) { policy(e, s, r, x); },
+      1000, 1);
+  std::printf("T5 pass then shoot: 3v1 win %.3f length %.1f possession lost %d\n", a.win_rate(),
+              a.mean_length(), a.possession_changes);
+  EXPECT_GE(a.win_rate(), 0.35);
+  EXPECT_LE(a.win_rate(), 0.60);
+}
+
 // T9's T3 > T1. Not met yet: the sprinting carrier runs straight into the pressing centre-back
 // on the x axis and loses the ball in every episode (0 of 1000), while random play scores about
 // 1% with early shots. Calibration is open (FOOTBALL_STATUS.md).
