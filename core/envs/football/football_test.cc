@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "core/envs/combat/scripted.h"
 #include "core/envs/football/football_env.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
@@ -129,6 +130,20 @@ TEST(FootballSpecTest, FramesHoldThePlayersAndTheBall) {
   EXPECT_EQ(f->units[22].unit_type, "ball");
   EXPECT_EQ(f->units[22].team, 2);
   EXPECT_NEAR(f->units[22].x, 0.26f * kXScale + 60, 1e-3);
+}
+
+// The paths of `cadpctl env-script <scenario> random` and of recorded episodes (the shared
+// scripted-policy runner, core/envs/combat/scripted.h) reach the football scenarios.
+TEST(FootballSpecTest, RandomScriptAndRecordedEpisodes) {
+  auto r = combat::PlayScriptedEpisodes(k3v1, EnvironmentOptions(), "random", 50, 1);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->episodes, 50);
+  EXPECT_GT(r->mean_length, 1);
+  auto env = Make(k3v1);
+  auto frames = combat::RecordScriptedEpisode(*env, "random", 3);
+  ASSERT_TRUE(frames.ok()) << frames.status();
+  EXPECT_EQ(static_cast<int>(frames->size()), env->episode_step() + 1);
+  for (const Frame& f : *frames) EXPECT_EQ(f.units.size(), 7u);  // 6 players and the ball
 }
 
 // ---------------------------------------------------------------------------------------------
