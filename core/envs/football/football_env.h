@@ -265,9 +265,10 @@ class FootballEnv final : public Environment {
   EndFlags end_;
   // A shot or pass bound for the right goal (R8's save logic).
   bool bound_for_goal_ = false;
-  float bound_time_ = 0;      // s since the ball was first seen bound for goal
-  float bound_keeper_y_ = 0;  // the keeper's Y at that moment
-  float shot_age_ = 1e9f;     // s since the last shot was kicked
+  float bound_time_ = 0;         // s since the ball was first seen bound for goal
+  float bound_keeper_y_ = 0;     // the keeper's Y at that moment
+  float bound_reach_scale_ = 1;  // and the quality of his dive, drawn then
+  float shot_age_ = 1e9f;        // s since the last shot was kicked
   // Ball prediction at 0.1 s intervals (R4's magnet, R8) and each player's intercept.
   static constexpr int kHorizon = 30;
   std::array<float, kHorizon> pred_x_{}, pred_y_{}, pred_z_{};

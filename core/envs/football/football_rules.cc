@@ -659,7 +659,10 @@ void FootballEnv::Substep(int k) {
       const float t = (kGoalLineX - ball_.x) / ball_.vx;
       bound = t < 4.0f && std::abs(ball_.y + ball_.vy * t) < 4.3f;
     }
-    if (bound && !bound_for_goal_) bound_keeper_y_ = players_[right_player(0)].y;
+    if (bound && !bound_for_goal_) {
+      bound_keeper_y_ = players_[right_player(0)].y;
+      bound_reach_scale_ = static_cast<float>(rng().Uniform(0.75, 1.25));  // the dive's quality
+    }
     bound_time_ = bound ? bound_time_ + kDt : 0;
     bound_for_goal_ = bound;
     if (bound) {
@@ -723,7 +726,10 @@ void FootballEnv::ClaimLooseBall() {
     if (pl.no_claim > 0 || (!pl.left && right_idle_)) continue;
     const float fx = pl.x + 0.1f * pl.fx, fy = pl.y + 0.1f * pl.fy;
     const float d = Len(ball_.x - fx, ball_.y - fy);
-    const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true);
+    // The right keeper's hands: a loose ball within 1.2 m in his box is his, except a fresh
+    // hard shot, which only R8's save logic stops (KeeperSave).
+    const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true) &&
+                       !(shot_age_ < 1.0f && Len(ball_.vx, ball_.vy) >= 18.0f);
     if (d <= (hands ? 1.2f : 1.0f) && d < best_d) {
       best = p;
       best_d = d;
@@ -733,7 +739,8 @@ void FootballEnv::ClaimLooseBall() {
   Player& pl = players_[best];
   const float rel = std::sqrt((ball_.vx - pl.vx) * (ball_.vx - pl.vx) +
                               (ball_.vy - pl.vy) * (ball_.vy - pl.vy) + ball_.vz * ball_.vz);
-  const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true);
+  const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true) &&
+                     !(shot_age_ < 1.0f && Len(ball_.vx, ball_.vy) >= 18.0f);
   // R4's trap: certain up to 6 m/s of relative speed, then harder with speed and worse control.
   const float p_trap = (hands || rel <= 6.0f)
                            ? 1.0f
@@ -797,10 +804,11 @@ void FootballEnv::KeeperSave() {
   const float t = (kp.x - x0) / std::max(ball_.x - x0, 1e-6f);
   const float yc = ball_.y - ball_.vy * kDt * (1.0f - t);
   const float zc = ball_.z - ball_.vz * kDt * (1.0f - t);
-  // R8's reach [DES, calibrated with T4]: 2 m for a ball on him within 0.2 s (a reflex dive),
-  // growing to 3.1 m with 0.8 s of warning, measured from where he stood when the ball was first
-  // bound for goal (his run towards the path is the dive's approach, not extra reach).
-  const float reach = 2.0f + 1.1f * Clamp01((bound_time_ - 0.2f) / 0.6f);
+  // R8's reach [DES, calibrated with T4]: 1.9 m for a ball on him within 0.25 s (a reflex
+  // dive), growing to 4.3 m with 0.8 s of warning, times a dive quality drawn in [0.75, 1.25]
+  // per shot, measured from where he stood when the ball was first bound for goal (his run
+  // towards the path is the dive's approach, not extra reach).
+  const float reach = bound_reach_scale_ * (1.9f + 2.4f * Clamp01((bound_time_ - 0.25f) / 0.55f));
   if (std::abs(yc - bound_keeper_y_) > reach || zc >= 2.4f) return;
   const float speed = std::sqrt(ball_.vx * ball_.vx + ball_.vy * ball_.vy + ball_.vz * ball_.vz);
   if (speed < 18.0f || shot_age_ > 1.0f) {

@@ -525,7 +525,7 @@ TEST(FootballScriptedTest, T4KeeperAgainstCentralShots) {
   EXPECT_LE(far, 0.30);
 }
 
-// T4's tight angle (x = 47, y = +-14 m): 5-20%. Not met yet: about 35% score (the keeper
+// T4's tight angle (x = 47, y = +-14 m): 5-20%. Not met yet: about 30% score (the keeper
 // starts on the line's centre and is still drifting to the near post when the shot comes; the
 // shot aims inside him). Open (FOOTBALL_STATUS.md).
 TEST(FootballScriptedTest, DISABLED_T4KeeperAgainstTightAngles) {
@@ -583,9 +583,9 @@ struct PassThenShoot {
   }
 };
 
-// Target 35-60%. Not met yet: about 4% (1000 episodes), with possession lost in about 65% of
-// them: the centre-back turns onto the receiver and tackles him during the carry, and the
-// rushing keeper saves most of the rest. Calibration is open (FOOTBALL_STATUS.md).
+// Target 35-60%. Not met yet: about 10% (1000 episodes), with possession lost in about 57% of
+// them (mostly to the centre-back, who turns onto the receiver and tackles him around the shot),
+// and a fifth of the shots wide. Calibration is open (FOOTBALL_STATUS.md).
 TEST(FootballScriptedTest, DISABLED_T5PassThenShoot) {
   PassThenShoot policy;
   const Stats a = Play(
