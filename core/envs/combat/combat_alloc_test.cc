@@ -31,8 +31,12 @@ namespace cadp {
 namespace {
 
 TEST(CombatAllocTest, StepAndWritesDoNotAllocate) {
-  for (const char* name : {"combat/5m_vs_6m", "combat/corridor", "combat/MMM2", "combat/2c_vs_64zg",
-                           "combat/protoss_10_vs_11", "combat/terran_5_vs_5"}) {
+  // The football scenarios share this check (core/envs/football/football_env.h makes the same
+  // promise).
+  for (const char* name :
+       {"combat/5m_vs_6m", "combat/corridor", "combat/MMM2", "combat/2c_vs_64zg",
+        "combat/protoss_10_vs_11", "combat/terran_5_vs_5", "football/academy_3_vs_1_with_keeper",
+        "football/academy_counterattack_easy"}) {
     SCOPED_TRACE(name);
     auto made = MakeEnvironment(name, EnvironmentOptions(), 1);
     ASSERT_TRUE(made.ok());
