@@ -207,8 +207,9 @@ CommandGroup EnvironmentCommands() {
            "a scripted baseline, in-process: win rate, mean return and length",
            {episodes, seed, json},
            [](Invocation& in) { return EnvScript(in.arg(0), in.arg(1), in); },
-           "  POLICY: random, focus-fire, stop, smac-heuristic or smac-heuristic-rest. In-process\n"
-           "  because the scripts read true unit positions, which the API does not expose.\n"},
+           "  POLICY: random, focus-fire, stop, smac-heuristic or smac-heuristic-rest (combat);\n"
+           "  run-and-shoot or pass-then-shoot (football). In-process because the scripts read\n"
+           "  true unit positions, which the API does not expose.\n"},
           {"host",
            "SCENARIO",
            "serve this binary's simulator of SCENARIO to the server as --name (remote/...)",

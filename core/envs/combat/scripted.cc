@@ -141,6 +141,8 @@ absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name) {
   if (name == "random") return ScriptedPolicy::kRandom;
   if (name == "focus-fire" || name == "focus_fire") return ScriptedPolicy::kFocusFire;
   if (name == "stop") return ScriptedPolicy::kStop;
+  if (name == "run-and-shoot" || name == "run_and_shoot") return ScriptedPolicy::kRunAndShoot;
+  if (name == "pass-then-shoot" || name == "pass_then_shoot") return ScriptedPolicy::kPassThenShoot;
   if (name == "smac-heuristic" || name == "smac_heuristic") return ScriptedPolicy::kSmacHeuristic;
   if (name == "smac-heuristic-rest" || name == "smac_heuristic_rest") {
     return ScriptedPolicy::kSmacHeuristicRest;
@@ -161,7 +163,8 @@ int RandomAvailableAction(absl::Span<const uint8_t> avail_row, Rng& rng) {
 }
 
 std::vector<std::string> ScriptedPolicyNames() {
-  return {"random", "focus-fire", "stop", "smac-heuristic", "smac-heuristic-rest"};
+  return {"random",        "focus-fire",     "stop", "smac-heuristic", "smac-heuristic-rest",
+          "run-and-shoot", "pass-then-shoot"};
 }
 
 absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
@@ -175,7 +178,24 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
         absl::StrCat("expected room for ", s.n_agents, " actions, got ", actions.size()));
   }
   const auto* combat = dynamic_cast<const CombatEnv*>(&env);
+  const auto* football_env = dynamic_cast<const football::FootballEnv*>(&env);
   switch (policy) {
+    case ScriptedPolicy::kRunAndShoot:
+      if (football_env == nullptr) {
+        return absl::InvalidArgumentError("the run-and-shoot script needs a football scenario");
+      }
+      football::RunAndShootActions(*football_env, actions);
+      return absl::OkStatus();
+    case ScriptedPolicy::kPassThenShoot:
+      if (football_env == nullptr) {
+        return absl::InvalidArgumentError("the pass-then-shoot script needs a football scenario");
+      }
+      if (memory == nullptr) {
+        return absl::InvalidArgumentError(
+            "the pass-then-shoot script keeps its plan across steps: pass a ScriptMemory");
+      }
+      football::PassThenShootActions(*football_env, memory->football, actions);
+      return absl::OkStatus();
     case ScriptedPolicy::kRandom: {
       const std::vector<uint8_t> avail = env.AvailActions();
       for (int i = 0; i < s.n_agents; ++i) {

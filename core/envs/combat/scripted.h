@@ -16,6 +16,8 @@
 //   smac-heuristic-rest
 //               the same with SMAC's heuristic_rest: out of range, the move along the larger of
 //               the target's x and y offsets, as SMAC's, and stop when the mask has no such move
+//   run-and-shoot, pass-then-shoot
+//               football scenarios only: core/envs/football/football_scripts.h
 //
 // The scripts read the true unit positions (CombatEnv::units()), as SMAC's scripted baselines do.
 // Thread-safety: the functions hold no state of their own; smac-heuristic keeps its targets in a
@@ -36,15 +38,24 @@
 #include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "core/envs/environment.h"
+#include "core/envs/football/football_scripts.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 
 namespace cadp::combat {
 
-enum class ScriptedPolicy { kRandom, kFocusFire, kStop, kSmacHeuristic, kSmacHeuristicRest };
+enum class ScriptedPolicy {
+  kRandom,
+  kFocusFire,
+  kStop,
+  kSmacHeuristic,
+  kSmacHeuristicRest,
+  kRunAndShoot,
+  kPassThenShoot,
+};
 
-// "random", "focus-fire", "stop", "smac-heuristic" and "smac-heuristic-rest" (or with '_' for
-// '-'); INVALID_ARGUMENT naming them otherwise.
+// "random", "focus-fire", "stop", "smac-heuristic", "smac-heuristic-rest", "run-and-shoot" and
+// "pass-then-shoot" (or with '_' for '-'); INVALID_ARGUMENT naming them otherwise.
 absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name);
 
 // What a scripted policy remembers between the steps of one episode: smac-heuristic's target per
@@ -55,8 +66,9 @@ absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name);
 //   RETURN_IF_ERROR(ScriptedActionsInto(env, ScriptedPolicy::kSmacHeuristic, rng, actions,
 //                                       &memory));
 struct ScriptMemory {
-  std::vector<int> targets;    // per agent: enemy k (a medivac: ally k), -1 for none
-  std::vector<uint8_t> avail;  // scratch: the step's action mask
+  std::vector<int> targets;                 // per agent: enemy k (a medivac: ally k), -1 for none
+  std::vector<uint8_t> avail;               // scratch: the step's action mask
+  football::FootballScriptMemory football;  // pass-then-shoot's plan
 };
 
 // A uniformly random available action from one agent's mask row (n_actions entries, 1 =
@@ -71,7 +83,8 @@ std::vector<std::string> ScriptedPolicyNames();
 // Writes one action per agent for the current step of `env` into `actions` (size n_agents; no
 // allocation for kStop and kFocusFire, nor for the heuristics after the memory's first use).
 // INVALID_ARGUMENT if focus-fire, stop or a heuristic is asked of an environment that is not a
-// combat scenario, or a heuristic without a memory; FAILED_PRECONDITION if the episode needs a
+// combat scenario, a football script of one that is not a football scenario, or a heuristic or
+// pass-then-shoot without a memory; FAILED_PRECONDITION if the episode needs a
 // reset.
 absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
                                  absl::Span<int32_t> actions, ScriptMemory* memory = nullptr);

@@ -3,6 +3,7 @@
 target_sources(cadp_envs PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/football_env.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/football_rules.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/football_scripts.cc
 )
 
 if(CADP_BUILD_TESTS)

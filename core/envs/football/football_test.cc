@@ -10,6 +10,7 @@
 
 #include "core/envs/combat/scripted.h"
 #include "core/envs/football/football_env.h"
+#include "core/envs/football/football_scripts.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 #include "gtest/gtest.h"
@@ -144,6 +145,20 @@ TEST(FootballSpecTest, RandomScriptAndRecordedEpisodes) {
   ASSERT_TRUE(frames.ok()) << frames.status();
   EXPECT_EQ(static_cast<int>(frames->size()), env->episode_step() + 1);
   for (const Frame& f : *frames) EXPECT_EQ(f.units.size(), 7u);  // 6 players and the ball
+}
+
+// The football scripts run through the shared runner; the combat-only ones are refused.
+TEST(FootballSpecTest, FootballScriptsThroughTheSharedRunner) {
+  for (const char* policy : {"run-and-shoot", "pass-then-shoot"}) {
+    for (const char* scenario : {k3v1, kCounter}) {
+      auto r = combat::PlayScriptedEpisodes(scenario, EnvironmentOptions(), policy, 20, 1);
+      ASSERT_TRUE(r.ok()) << policy << " " << scenario << ": " << r.status();
+      EXPECT_EQ(r->episodes, 20);
+    }
+    EXPECT_FALSE(
+        combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), policy, 1, 1).ok());
+  }
+  EXPECT_FALSE(combat::PlayScriptedEpisodes(k3v1, EnvironmentOptions(), "focus-fire", 1, 1).ok());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -412,21 +427,9 @@ void IdlePolicy(const FootballEnv&, int, Rng&, std::vector<int32_t>& a) {
   std::fill(a.begin(), a.end(), kIdle);
 }
 
-// T3: the carrier holds right + sprint and shoots once 12 m from goal; the others run right.
-void RunAndShoot(const FootballEnv& env, int step, Rng&, std::vector<int32_t>& a) {
-  for (int i = 0; i < env.n_agents(); ++i) {
-    const int p = env.agent_player(i);
-    const Player& pl = env.players()[p];
-    if (step == 0) {
-      a[i] = kRight;
-    } else if (step == 1) {
-      a[i] = kSprint;
-    } else if (env.owner() == p && std::hypot(55.0f - pl.x, pl.y) < 12.0f) {
-      a[i] = kShot;
-    } else {
-      a[i] = kRight;
-    }
-  }
+// T3 and T5 through the football scripts (football_scripts.h).
+void RunAndShoot(const FootballEnv& env, int, Rng&, std::vector<int32_t>& a) {
+  RunAndShootActions(env, absl::MakeSpan(a));
 }
 
 TEST(FootballScriptedTest, T1RandomPolicy) {
@@ -536,61 +539,17 @@ TEST(FootballScriptedTest, DISABLED_T4KeeperAgainstTightAngles) {
   EXPECT_LE(0.5 * (a + b), 0.20);
 }
 
-// T5's "pass then shoot" in 3 vs 1: the carrier waits for the centre-back to commit, then
-// short-passes towards the side away from him, whose receiver has started his diagonal run; he
-// carries the ball on the diagonal to goal until 14 m out (at most 6 steps) and shoots, the stick
-// turned to the far post; the third attacker runs in.
-struct PassThenShoot {
-  int receiver = -1;  // agent
-  int carried = 0;
-  int shoot_at = -1;  // the carried step at which he turns the stick, then shoots
-  void operator()(const FootballEnv& env, int step, Rng&, std::vector<int32_t>& a) {
-    if (step == 0) {
-      receiver = -1;
-      carried = 0;
-      shoot_at = -1;
-    }
-    std::fill(a.begin(), a.end(), kIdle);
-    const Player& cb = env.players()[env.right_player(1)];
-    const Player& carrier = env.players()[env.agent_player(0)];
-    if (receiver < 0) {
-      // Agent 2 is on top (y < 0), agent 1 below; pass to the one further from the CB.
-      const int free = cb.y >= carrier.y ? 2 : 1;
-      if (step >= 3) a[free] = free == 2 ? kBottomRight : kTopRight;  // starts his run
-      if (step == 3) a[0] = free == 2 ? kTopRight : kBottomRight;
-      if (step == 4) a[0] = kShortPass;
-      if (step == 5) receiver = free;
-      return;
-    }
-    const int p = env.agent_player(receiver);
-    const Player& r = env.players()[p];
-    const int other = 3 - receiver;
-    a[other] = kRight;
-    if (env.owner() == p) ++carried;
-    const bool top = r.y < 0;
-    if (shoot_at < 0 && carried > 0 && (std::hypot(55.0f - r.x, r.y) < 14.0f || carried >= 6)) {
-      shoot_at = carried;
-    }
-    if (carried == 0) {
-      a[receiver] = top ? kBottomRight : kTopRight;  // the magnet brings him onto the ball
-    } else if (shoot_at < 0) {
-      a[receiver] = r.y < -2 ? kBottomRight : r.y > 2 ? kTopRight : kRight;
-    } else if (carried == shoot_at) {
-      a[receiver] = top ? kBottom : kTop;  // the stick towards the far post
-    } else if (carried == shoot_at + 1) {
-      a[receiver] = kShot;
-    }
-  }
-};
-
-// Target 35-60%. Not met yet: about 10% (1000 episodes), with possession lost in about 57% of
-// them (mostly to the centre-back, who turns onto the receiver and tackles him around the shot),
-// and a fifth of the shots wide. Calibration is open (FOOTBALL_STATUS.md).
+// T5's "pass then shoot" in 3 vs 1 (football_scripts.h): target 35-60%. Not met yet: about 10%
+// (1000 episodes), with possession lost in about 57% of them (mostly to the centre-back, who turns
+// onto the receiver and tackles him around the shot), and a fifth of the shots wide. Calibration is
+// open (FOOTBALL_STATUS.md).
 TEST(FootballScriptedTest, DISABLED_T5PassThenShoot) {
-  PassThenShoot policy;
+  FootballScriptMemory memory;
   const Stats a = Play(
       k3v1,
-      [&](const FootballEnv& e, int s, Rng& r, std::vector<int32_t>& x) { policy(e, s, r, x); },
+      [&](const FootballEnv& e, int, Rng&, std::vector<int32_t>& x) {
+        PassThenShootActions(e, memory, absl::MakeSpan(x));
+      },
       1000, 1);
   std::printf("T5 pass then shoot: 3v1 win %.3f length %.1f possession lost %d\n", a.win_rate(),
               a.mean_length(), a.possession_changes);
