@@ -5,7 +5,8 @@
 // ends are included. Each scenario runs 5 times for --seconds each; the best run is reported as
 //   scenario=NAME steps_per_s=X
 // Usage: bench_env_throughput [--seconds S] [SCENARIO ...]   (default: the combat scenarios of
-// the paper and the targets; "all" runs every registered combat scenario)
+// the paper and the targets, then the two football scenarios; "all" runs every
+// registered combat and football scenario)
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -65,17 +66,29 @@ int main(int argc, char** argv) {
       seconds = std::atof(argv[++i]);
     } else if (std::strcmp(argv[i], "all") == 0) {
       for (const cadp::ScenarioInfo& info : cadp::ListScenarios()) {
-        if (info.name.rfind("combat/", 0) == 0) names.push_back(info.name);
+        if (info.name.rfind("combat/", 0) == 0 || info.name.rfind("football/", 0) == 0) {
+          names.push_back(info.name);
+        }
       }
     } else {
       names.push_back(argv[i]);
     }
   }
   if (names.empty()) {
-    names = {"combat/3m",       "combat/5m_vs_6m",       "combat/8m",
-             "combat/2s3z",     "combat/3s5z",           "combat/3s5z_vs_3s6z",
-             "combat/MMM2",     "combat/27m_vs_30m",     "combat/6h_vs_8z",
-             "combat/corridor", "combat/protoss_5_vs_5", "combat/2c_vs_64zg"};
+    names = {"combat/3m",
+             "combat/5m_vs_6m",
+             "combat/8m",
+             "combat/2s3z",
+             "combat/3s5z",
+             "combat/3s5z_vs_3s6z",
+             "combat/MMM2",
+             "combat/27m_vs_30m",
+             "combat/6h_vs_8z",
+             "combat/corridor",
+             "combat/protoss_5_vs_5",
+             "combat/2c_vs_64zg",
+             "football/academy_3_vs_1_with_keeper",
+             "football/academy_counterattack_easy"};
   }
   for (const std::string& name : names) {
     auto env = cadp::MakeEnvironment(name, cadp::EnvironmentOptions(), /*seed=*/1);
