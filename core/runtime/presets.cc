@@ -121,6 +121,18 @@ void ApplyScenarioValues(const PresetDef& p, absl::string_view scenario, RunConf
     c.t_max = 400000;
     c.pruning.start_t_env = 150000;
     if (cadp) c.pruning.alpha = 1.0;
+  } else if (scenario == "football/academy_3_vs_1_with_keeper" ||
+             scenario == "football/academy_counterattack_easy") {
+    // Paper appendix B for GRF: RMSprop (lr 5e-4, alpha 0.99, no momentum) for every method;
+    // pruning alpha 50 (3_vs_1_with_keeper) and 30 (counterattack_easy); T about three fifths,
+    // 3M and 6M in the text, with the figures' 5M and 10M axes. The authors' repository differs:
+    // its alg yamls keep Adam (RMSprop is a README command-line flag) and t_max 1.05M, which
+    // overrides gfootball.yaml's 10.05M unless given on the command line.
+    const bool three_vs_one = scenario == "football/academy_3_vs_1_with_keeper";
+    c.learner.optimizer = OptimizerKind::kRmsProp;
+    if (cadp) c.pruning.alpha = three_vs_one ? 50.0 : 30.0;
+    c.t_max = three_vs_one ? 5050000 : 10050000;
+    c.pruning.start_t_env = three_vs_one ? 3000000 : 6000000;
   } else if (scenario.substr(0, 7) == "matrix/") {
     // One-step games: short runs, frequent target updates.
     c.t_max = 20000;

@@ -161,6 +161,17 @@ TEST(PresetsTest, PaperValuesPerScenario) {
   EXPECT_EQ(three_m->t_max, 400000);
   EXPECT_EQ(three_m->pruning.start_t_env, 150000);
   EXPECT_EQ(three_m->pruning.alpha, 1.0);
+  const auto grf = PresetConfig("qmix_cadp", "football/academy_3_vs_1_with_keeper");
+  EXPECT_EQ(grf->learner.optimizer, OptimizerKind::kRmsProp);
+  EXPECT_EQ(grf->pruning.alpha, 50.0);
+  EXPECT_EQ(grf->t_max, 5050000);
+  EXPECT_EQ(grf->pruning.start_t_env, 3000000);
+  const auto counter = PresetConfig("vdn_cadp", "football/academy_counterattack_easy");
+  EXPECT_EQ(counter->pruning.alpha, 30.0);
+  EXPECT_EQ(counter->t_max, 10050000);
+  EXPECT_EQ(counter->pruning.start_t_env, 6000000);
+  EXPECT_EQ(PresetConfig("qmix", "football/academy_counterattack_easy")->learner.optimizer,
+            OptimizerKind::kRmsProp);
   EXPECT_EQ(PresetConfig("vdn_cadp", "")->mixer.name, "vdn");
   EXPECT_EQ(PresetConfig("iql", "")->agent.kind, AgentKind::kRnn);
   EXPECT_EQ(PresetConfig("iql", "")->mixer.name, "none");

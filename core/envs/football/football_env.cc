@@ -74,7 +74,9 @@ std::vector<OptionInfo> FootballOptionInfos() {
       {"reward_defeat", "-1", "wrapper reward on a terminal step without a goal"},
       {"end_on_own_half", "true",
        "end the episode when the ball or a controlled player reaches x < 0 (the wrapper's rule)"},
-      {"continuing_episode", "false", "time limit truncates without terminating"},
+      {"continuing_episode", "true",
+       "the time limit truncates without terminating (the wrapper's info['episode_limit'], so a "
+       "learner bootstraps through it)"},
   };
 }
 
@@ -144,6 +146,7 @@ FootballEnv::FootballEnv(const FootballScenario& scenario, const FootballOptions
     : Environment(seed, options.continuing_episode), scenario_(scenario), options_(options) {
   n_left_ = static_cast<int>(scenario_.left.size());
   n_players_ = n_left_ + static_cast<int>(scenario_.right.size());
+  CADP_CHECK(n_players_ <= kMaxPlayers);
   players_.resize(n_players_);
   intercept_t_.resize(n_players_);
   intercept_x_.resize(n_players_);
@@ -259,14 +262,22 @@ void FootballEnv::DoReset() {
   bound_time_ = 0;
   shot_age_ = 1e9f;
   std::fill(checkpoints_.begin(), checkpoints_.end(), 0);
+  events_ = FootballEvents();
+  ResetPerception();
+}
+
+void FootballEnv::ResetPerception() {
+  Perceive();
+  std::fill(perception_.begin(), perception_.end(), perception_[perception_head_]);
 }
 
 void FootballEnv::SetOwnerForTest(int p) {
   if (p < 0) {
     owner_ = -1;
-    return;
+  } else {
+    TakeOwnership(p);
   }
-  TakeOwnership(p);
+  ResetPerception();  // the test has placed everyone: no lagged view of the old places
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -393,7 +404,10 @@ StepResult FootballEnv::DoStep(absl::Span<const int32_t> actions) {
   ball_.prev_z = ball_.z;
   for (int i = 0; i < scenario_.n_agents; ++i) ApplyAction(i, actions[i]);
   Decide();
-  for (int k = 0; k < kSubsteps && !end_.any(); ++k) Substep(k);
+  for (int k = 0; k < kSubsteps && !end_.any(); ++k) {
+    Substep(k);
+    Perceive();
+  }
   first_step_ = false;
 
   // The wrapper's own-half rule (check_if_done): the ball or any controlled player at x < 0.

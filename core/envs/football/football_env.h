@@ -130,7 +130,9 @@ struct FootballOptions {
   float reward_win = 100;       // wrapper: a goal
   float reward_defeat = -1;     // wrapper: any other terminal step
   bool end_on_own_half = true;  // the wrapper's "ball or a controlled player at x < 0" rule
-  bool continuing_episode = false;
+  // The wrapper sets info["episode_limit"] at its time limit, so PyMARL bootstraps through a
+  // timeout (CADP's gfootball.py step; football-sim.md section 11.2).
+  bool continuing_episode = true;
 };
 
 std::vector<OptionInfo> FootballOptionInfos();
@@ -166,6 +168,27 @@ struct Ball {
   float x = 0, y = 0, z = kBallRadius;
   float vx = 0, vy = 0, vz = 0;
   float prev_x = 0, prev_y = 0, prev_z = kBallRadius;  // at the start of the env step
+};
+
+// Counts of rule events in the current episode, for the scripted checks of section 17 (why an
+// attack failed: a missed first touch, a tackle, a save) and for docs; not observed by agents.
+struct FootballEvents {
+  int passes = 0, shots = 0;
+  int trap_fails = 0;      // R4: a loose ball within reach that bounced off (0.3 x its speed)
+  int tackles = 0;         // R9: the ball knocked loose from the carrier
+  int keeper_checks = 0;   // R8: a ball bound for goal reached the keeper's closest approach
+  int catches = 0, parries = 0;
+  int keeper_hands = 0;    // R8: a loose ball in the box caught within 1.2 m
+};
+
+// What the right team perceives: everyone's position and velocity, the ball and its owner, as
+// they were R9's reaction delay ago (0.14 s, 14 substeps).
+inline constexpr int kReactionSubsteps = 14;
+inline constexpr int kMaxPlayers = 22;
+struct Perception {
+  std::array<float, kMaxPlayers> x{}, y{}, vx{}, vy{};
+  float bx = 0, by = 0, bvx = 0, bvy = 0;
+  int owner = -1;
 };
 
 // Why an episode ended (the step-info flags).
@@ -212,6 +235,8 @@ class FootballEnv final : public Environment {
   void KickForTest(int p, int button, int steps) { Kick(p, button, steps); }
   // Why the current episode ended (all false while it runs).
   const EndFlags& end_flags() const { return end_; }
+  // What happened in the current episode so far.
+  const FootballEvents& events() const { return events_; }
 
   // Ball integrator, one 10 ms substep (R3), exposed for tests.
   static void IntegrateBall(Ball& b);
@@ -247,6 +272,11 @@ class FootballEnv final : public Environment {
   void PinBall();  // places the ball at the owner's feet
   float Pressure(int p) const;
   int Carrier() const;  // the left owner, or -1
+  // The right team's lagged view (R9), and its carrier (a left owner, or -1).
+  const Perception& Seen() const;
+  int SeenCarrier() const;
+  void Perceive();  // records this substep's positions in the reaction-delay ring
+  void ResetPerception();  // fills the ring with the present (reset, test setups)
   float DesiredSpeed(const Player& pl) const;
   float StepReward(const EndFlags& end, bool at_limit);
 
@@ -263,10 +293,15 @@ class FootballEnv final : public Environment {
   bool right_idle_ = false;
   bool first_step_ = true;
   EndFlags end_;
+  FootballEvents events_;
+  // The last kReactionSubsteps + 1 substeps' positions (a ring; perception_head_ is the newest).
+  std::array<Perception, kReactionSubsteps + 1> perception_{};
+  int perception_head_ = 0;
   // A shot or pass bound for the right goal (R8's save logic).
   bool bound_for_goal_ = false;
+  bool bound_judged_ = false;    // R8 has judged this shot (save or beaten)
   float bound_time_ = 0;         // s since the ball was first seen bound for goal
-  float bound_keeper_y_ = 0;     // the keeper's Y at that moment
+  float bound_keeper_x_ = 0, bound_keeper_y_ = 0;  // where the keeper stood at that moment
   float bound_reach_scale_ = 1;  // and the quality of his dive, drawn then
   float shot_age_ = 1e9f;        // s since the last shot was kicked
   // Ball prediction at 0.1 s intervals (R4's magnet, R8) and each player's intercept.

@@ -144,6 +144,36 @@ float FootballEnv::Pressure(int p) const {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Perception (R9's reaction delay): the right team decides on what it saw 0.14 s ago.
+
+void FootballEnv::Perceive() {
+  perception_head_ = (perception_head_ + 1) % static_cast<int>(perception_.size());
+  Perception& s = perception_[perception_head_];
+  for (int p = 0; p < n_players_; ++p) {
+    const Player& pl = players_[p];
+    s.x[p] = pl.x;
+    s.y[p] = pl.y;
+    s.vx[p] = pl.vx;
+    s.vy[p] = pl.vy;
+  }
+  s.bx = ball_.x;
+  s.by = ball_.y;
+  s.bvx = ball_.vx;
+  s.bvy = ball_.vy;
+  s.owner = owner_;
+}
+
+const Perception& FootballEnv::Seen() const {
+  // The ring holds kReactionSubsteps + 1 entries, so the oldest is the one after the newest.
+  return perception_[(perception_head_ + 1) % static_cast<int>(perception_.size())];
+}
+
+int FootballEnv::SeenCarrier() const {
+  const int o = Seen().owner;
+  return o >= 0 && players_[o].left ? o : -1;
+}
+
+// ---------------------------------------------------------------------------------------------
 // Decisions, once per env step.
 
 void FootballEnv::PredictBall() {
@@ -210,7 +240,8 @@ void FootballEnv::Decide() {
         DecideKeeper(p);
         break;
       case Brain::kPresser:
-        if (owner_ < 0 && fastest_[1] == p) {
+        // The chase of a loose ball starts once the right team has seen it loose.
+        if (owner_ < 0 && Seen().owner < 0 && fastest_[1] == p) {
           SetWant(pl, intercept_x_[p], intercept_y_[p], pl.top_speed);
         } else {
           DecidePresser(p);
@@ -263,12 +294,13 @@ void FootballEnv::DecideKeeper(int p) {
     return;
   }
   const float gx = 55.0f;
+  const Perception& v = Seen();
   if (bound_for_goal_) {
     // Section 8.2: sprint to the nearest point of the ball's path, at least 0.4 m off the line.
-    const float v = Len(ball_.vx, ball_.vy);
+    const float speed = Len(ball_.vx, ball_.vy);
     float tx = pl.x, ty = pl.y;
-    if (v > 0.1f) {
-      const float ux = ball_.vx / v, uy = ball_.vy / v;
+    if (speed > 0.1f) {
+      const float ux = ball_.vx / speed, uy = ball_.vy / speed;
       const float s = (pl.x - ball_.x) * ux + (pl.y - ball_.y) * uy;
       tx = ball_.x + ux * s;
       ty = ball_.y + uy * s;
@@ -276,67 +308,66 @@ void FootballEnv::DecideKeeper(int p) {
     SetWant(pl, std::min(tx, gx - 0.4f), ty, pl.top_speed);
     return;
   }
-  if (owner_ < 0 && fastest_[1] == p && InBox(intercept_x_[p], intercept_y_[p], true)) {
+  if (owner_ < 0 && v.owner < 0 && fastest_[1] == p &&
+      InBox(intercept_x_[p], intercept_y_[p], true)) {
     SetWant(pl, intercept_x_[p], intercept_y_[p], pl.top_speed);
     return;
   }
   // Section 8.1: the anchor is where the bisector of the ball-to-posts angle meets the line
   // 0.7 m in front of the goal, clamped to the goal's width.
-  const float ax = gx - 0.7f - ball_.x;
-  float u1x = gx - ball_.x, u1y = -kGoalHalfWidth - ball_.y;
-  float u2x = gx - ball_.x, u2y = kGoalHalfWidth - ball_.y;
+  const float ax = gx - 0.7f - v.bx;
+  float u1x = gx - v.bx, u1y = -kGoalHalfWidth - v.by;
+  float u2x = gx - v.bx, u2y = kGoalHalfWidth - v.by;
   const float l1 = std::max(Len(u1x, u1y), 1e-3f), l2 = std::max(Len(u2x, u2y), 1e-3f);
   const float bx = u1x / l1 + u2x / l2, by = u1y / l1 + u2y / l2;
-  float anchor_y = ball_.y;
-  if (bx > 1e-3f) anchor_y = ball_.y + by * (ax / bx);
+  float anchor_y = v.by;
+  if (bx > 1e-3f) anchor_y = v.by + by * (ax / bx);
   anchor_y = Clamp(anchor_y, -kGoalHalfWidth, kGoalHalfWidth);
   const float anchor_x = gx - 0.7f;
   // Stand 0.7 m from the anchor towards the ball (the opponent has it: bias ~0).
-  float dx = ball_.x - anchor_x, dy = ball_.y - anchor_y;
+  float dx = v.bx - anchor_x, dy = v.by - anchor_y;
   float d = std::max(Len(dx, dy), 1e-3f);
   float tx = anchor_x + dx / d * 0.7f, ty = anchor_y + dy / d * 0.7f;
-  const int c = Carrier();
+  const int c = SeenCarrier();
   if (c >= 0) {
-    const Player& cp = players_[c];
     // Coming out: the carrier (0.32 s ahead, blended half with the ball) is to be met at a
     // shooting point 20 m from goal; if no outfielder of ours beats him there by 1 m, rush.
-    const float cx = 0.5f * (cp.x + 0.32f * cp.vx) + 0.5f * ball_.x;
-    const float cy = 0.5f * (cp.y + 0.32f * cp.vy) + 0.5f * ball_.y;
+    const float cx = 0.5f * (v.x[c] + 0.32f * v.vx[c]) + 0.5f * v.bx;
+    const float cy = 0.5f * (v.y[c] + 0.32f * v.vy[c]) + 0.5f * v.by;
     const float gcx = cx - gx, gcy = cy, gd = std::max(Len(gcx, gcy), 1e-3f);
     const float sx = gd > 20.0f ? gx + gcx / gd * 20.0f : cx;
     const float sy = gd > 20.0f ? gcy / gd * 20.0f : cy;
-    const float carrier_to_s = Len(sx - cp.x, sy - cp.y);
+    const float carrier_to_s = Len(sx - v.x[c], sy - v.y[c]);
     bool covered = false;
     for (int q = n_left_; q < n_players_; ++q) {
       const Player& o = players_[q];
       if (o.brain == Brain::kKeeper) continue;
-      const bool goal_side = Len(o.x - gx, o.y) < Len(cp.x - gx, cp.y);
+      const bool goal_side = Len(o.x - gx, o.y) < Len(v.x[c] - gx, v.y[c]);
       if (goal_side && Len(sx - o.x, sy - o.y) + 1.0f < carrier_to_s) covered = true;
     }
     if (!covered) {
       // Rush to 0.5 m short of the ball, damped by up to 70% when a second attacker within 24 m
       // of goal is unmarked (the commit-then-square dynamic of 3 vs 1).
       float damp = 0;
-      const float primary = Len(cp.x - gx, cp.y);
+      const float primary = Len(v.x[c] - gx, v.y[c]);
       for (int i = 0; i < scenario_.n_agents; ++i) {
         const int a = agent_player(i);
         if (a == c) continue;
-        const Player& s = players_[a];
-        const float sd = Len(s.x - gx, s.y);
+        const float sd = Len(v.x[a] - gx, v.y[a]);
         if (sd > 24.0f) continue;
         bool marked = false;
         for (int q = n_left_; q < n_players_; ++q) {
           if (players_[q].brain != Brain::kKeeper &&
-              Len(players_[q].x - s.x, players_[q].y - s.y) < 3.0f) {
+              Len(players_[q].x - v.x[a], players_[q].y - v.y[a]) < 3.0f) {
             marked = true;
           }
         }
         if (!marked) damp = std::max(damp, 0.7f * Clamp01(primary / std::max(sd, 1.0f)));
       }
-      dx = ball_.x - pl.x;
-      dy = ball_.y - pl.y;
+      dx = v.bx - pl.x;
+      dy = v.by - pl.y;
       d = std::max(Len(dx, dy), 1e-3f);
-      const float rx = ball_.x - dx / d * 0.5f, ry = ball_.y - dy / d * 0.5f;
+      const float rx = v.bx - dx / d * 0.5f, ry = v.by - dy / d * 0.5f;
       tx = tx + (rx - tx) * (1.0f - damp);
       ty = ty + (ry - ty) * (1.0f - damp);
     }
@@ -346,72 +377,74 @@ void FootballEnv::DecideKeeper(int p) {
 
 void FootballEnv::DecidePresser(int p) {
   Player& pl = players_[p];
-  const int c = Carrier();
+  const Perception& v = Seen();
+  const int c = SeenCarrier();
   const float gx = 55.0f;
   if (c < 0) {
     // Not a carrier of theirs and not our chase: hold between the ball and the goal.
-    SetWant(pl, 0.5f * (ball_.x + gx), 0.5f * ball_.y, pl.top_speed);
+    SetWant(pl, 0.5f * (v.bx + gx), 0.5f * v.by, pl.top_speed);
     return;
   }
   // Section 9.1: mark the most dangerous attacker (danger falls with the distance to P*, a point
   // 2 m in front of goal pulled 20% towards the ball; the carrier gets +0.05, about 5.5 m).
-  const float px = 0.8f * (gx - 2.0f) + 0.2f * ball_.x, py = 0.2f * ball_.y;
+  const float px = 0.8f * (gx - 2.0f) + 0.2f * v.bx, py = 0.2f * v.by;
   int marked = c;
   float best = -1e9f;
   for (int i = 0; i < scenario_.n_agents; ++i) {
     const int a = agent_player(i);
-    const float danger = (1.0f - Len(players_[a].x - px, players_[a].y - py) / 110.0f) * 0.95f +
+    const float danger = (1.0f - Len(v.x[a] - px, v.y[a] - py) / 110.0f) * 0.95f +
                          (a == c ? 0.05f : 0);
     if (danger > best) {
       best = danger;
       marked = a;
     }
   }
-  const Player& cp = players_[c];
+  const float cx = v.x[c], cy = v.y[c], cvx = v.vx[c], cvy = v.vy[c];
   const float h = HuntRadius(Mindset(pl.role), pl.avg_speed);
-  const float gdx = gx - cp.x, gdy = -cp.y, gd = std::max(Len(gdx, gdy), 1e-3f);
+  const float gdx = gx - cx, gdy = -cy, gd = std::max(Len(gdx, gdy), 1e-3f);
   const float ux = gdx / gd, uy = gdy / gd;
-  if (Len(ball_.x - pl.x, ball_.y - pl.y) < 2.5f) {
-    SetWant(pl, ball_.x + 0.15f * ball_.vx, ball_.y + 0.15f * ball_.vy, pl.top_speed);
+  if (Len(v.bx - pl.x, v.by - pl.y) < 2.5f) {
+    SetWant(pl, v.bx + 0.15f * v.bvx, v.by + 0.15f * v.bvy, pl.top_speed);
     return;
   }
-  if (Len(cp.x - pl.x, cp.y - pl.y) < h) {
+  if (Len(cx - pl.x, cy - pl.y) < h) {
     // Hunting (section 9.1): the point of the carrier-goal line as far from the defender as
     // from the carrier, 0.8 m further goal-wards, 0.14 s of the carrier's run ahead.
-    const float rx = pl.x - cp.x, ry = pl.y - cp.y, along = rx * ux + ry * uy;
+    const float rx = pl.x - cx, ry = pl.y - cy, along = rx * ux + ry * uy;
     const float s = along > 0.1f ? std::min((rx * rx + ry * ry) / (2.0f * along), gd) : 0.0f;
-    SetWant(pl, cp.x + ux * (s + 0.8f) + 0.14f * cp.vx, cp.y + uy * (s + 0.8f) + 0.14f * cp.vy,
+    SetWant(pl, cx + ux * (s + 0.8f) + 0.14f * cvx, cy + uy * (s + 0.8f) + 0.14f * cvy,
             pl.top_speed);
     return;
   }
   if (marked == c) {
     // The defend point: on the carrier-goal line, max(0.4, distance - 24) m from him.
     const float s = std::max(0.4f, gd - 24.0f);
-    SetWant(pl, cp.x + ux * s, cp.y + uy * s, pl.top_speed);
+    SetWant(pl, cx + ux * s, cy + uy * s, pl.top_speed);
     return;
   }
-  const Player& m = players_[marked];
-  const float mdx = gx - m.x, mdy = -m.y, md = std::max(Len(mdx, mdy), 1e-3f);
+  const float mx = v.x[marked], my = v.y[marked];
+  const float mdx = gx - mx, mdy = -my, md = std::max(Len(mdx, mdy), 1e-3f);
   const float s = std::max(0.4f, md - 8.0f);
-  SetWant(pl, m.x + mdx / md * s, m.y + mdy / md * s, pl.top_speed);
+  SetWant(pl, mx + mdx / md * s, my + mdy / md * s, pl.top_speed);
 }
 
 void FootballEnv::DecideRecoverer(int p) {
   Player& pl = players_[p];
-  if (owner_ < 0 && fastest_[1] == p) {
+  const Perception& v = Seen();
+  if (owner_ < 0 && v.owner < 0 && fastest_[1] == p) {
     SetWant(pl, intercept_x_[p], intercept_y_[p], pl.top_speed);
     return;
   }
-  const int c = Carrier();
+  const int c = SeenCarrier();
   const float mindset = Mindset(pl.role);
   if (c >= 0) {
     // R10: within the hunt radius, the two right outfielders closest to the carrier press.
-    const float dc = Len(players_[c].x - pl.x, players_[c].y - pl.y);
+    const float dc = Len(v.x[c] - pl.x, v.y[c] - pl.y);
     if (dc < HuntRadius(mindset, pl.avg_speed)) {
       int closer = 0;
       for (int q = n_left_; q < n_players_; ++q) {
         if (q == p || players_[q].brain == Brain::kKeeper) continue;
-        if (Len(players_[c].x - players_[q].x, players_[c].y - players_[q].y) < dc) ++closer;
+        if (Len(v.x[c] - players_[q].x, v.y[c] - players_[q].y) < dc) ++closer;
       }
       if (closer < 2) {
         DecidePresser(p);
@@ -419,9 +452,9 @@ void FootballEnv::DecideRecoverer(int p) {
       }
     }
   }
-  const float ax = c >= 0 ? players_[c].x : ball_.x, ay = c >= 0 ? players_[c].y : ball_.y;
-  const float tx = std::min(50.0f, ball_.x + 4.0f + 12.0f * (1.0f - mindset));
-  const float ty = 0.6f * pl.start_y + 0.3f * ball_.y;
+  const float ax = c >= 0 ? v.x[c] : v.bx, ay = c >= 0 ? v.y[c] : v.by;
+  const float tx = std::min(50.0f, v.bx + 4.0f + 12.0f * (1.0f - mindset));
+  const float ty = 0.6f * pl.start_y + 0.3f * v.by;
   // Section 9.3's laziness: slower the further from the action, never under 3.5 m/s.
   const float lazy = Clamp01((Len(ax - pl.x, ay - pl.y) - 20.0f) / 45.0f) * (0.5f + 0.5f * mindset);
   SetWant(pl, tx, ty, std::min(pl.top_speed, std::max(8.0f * (1.0f - lazy), 3.5f)));
@@ -660,12 +693,14 @@ void FootballEnv::Substep(int k) {
       bound = t < 4.0f && std::abs(ball_.y + ball_.vy * t) < 4.3f;
     }
     if (bound && !bound_for_goal_) {
+      bound_judged_ = false;
+      bound_keeper_x_ = players_[right_player(0)].x;
       bound_keeper_y_ = players_[right_player(0)].y;
-      bound_reach_scale_ = static_cast<float>(rng().Uniform(0.75, 1.25));  // the dive's quality
+      bound_reach_scale_ = static_cast<float>(rng().Uniform(0.75, 1.25));  // the dive's quality  // the dive's quality
     }
     bound_time_ = bound ? bound_time_ + kDt : 0;
     bound_for_goal_ = bound;
-    if (bound) {
+    if (bound && !bound_judged_) {
       KeeperSave();
       if (end_.any()) return;
     }
@@ -724,12 +759,13 @@ void FootballEnv::ClaimLooseBall() {
   for (int p = 0; p < n_players_; ++p) {
     const Player& pl = players_[p];
     if (pl.no_claim > 0 || (!pl.left && right_idle_)) continue;
+    const bool keeper = pl.brain == Brain::kKeeper && !pl.left;
+    // R8: a ball bound for goal meets the right keeper through the save rule alone.
+    if (keeper && bound_for_goal_) continue;
     const float fx = pl.x + 0.1f * pl.fx, fy = pl.y + 0.1f * pl.fy;
     const float d = Len(ball_.x - fx, ball_.y - fy);
-    // The right keeper's hands: a loose ball within 1.2 m in his box is his, except a fresh
-    // hard shot, which only R8's save logic stops (KeeperSave).
-    const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true) &&
-                       !(shot_age_ < 1.0f && Len(ball_.vx, ball_.vy) >= 18.0f);
+    // The right keeper's hands: any other loose ball within 1.2 m in his box is his.
+    const bool hands = keeper && InBox(pl.x, pl.y, true);
     if (d <= (hands ? 1.2f : 1.0f) && d < best_d) {
       best = p;
       best_d = d;
@@ -739,17 +775,22 @@ void FootballEnv::ClaimLooseBall() {
   Player& pl = players_[best];
   const float rel = std::sqrt((ball_.vx - pl.vx) * (ball_.vx - pl.vx) +
                               (ball_.vy - pl.vy) * (ball_.vy - pl.vy) + ball_.vz * ball_.vz);
-  const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true) &&
-                     !(shot_age_ < 1.0f && Len(ball_.vx, ball_.vy) >= 18.0f);
-  // R4's trap: certain up to 6 m/s of relative speed, then harder with speed and worse control.
+  const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true);
+  // R4's trap covers 6-20 m/s of relative speed; a faster ball goes past an outfielder's feet
+  // untouched [DES: R4 gives no rule above 20 m/s, and GRF allows possession at <= 6 m/s only].
+  if (!hands && rel > 20.0f) return;
+  // Certain up to 6 m/s, then harder with speed and worse control.
   const float p_trap = (hands || rel <= 6.0f)
                            ? 1.0f
                            : Clamp01(1.0f - 0.03f * (rel - 6.0f) * (1.0f - 0.5f * pl.ball_control));
   if (p_trap >= 1.0f || rng().Uniform() < p_trap) {
+    if (hands && rel > 6.0f) ++events_.keeper_hands;
     TakeOwnership(best);
     return;
   }
-  // A failed trap deflects the ball at 0.3 x its speed, up to 45 degrees off.
+  // A failed trap deflects the ball at 0.3 x its speed, up to 45 degrees off; he gets one try
+  // per pass-by [DES: 0.3 s before he may claim again].
+  ++events_.trap_fails;
   const float a = static_cast<float>(rng().Uniform(-45.0, 45.0)) * kDeg;
   const float c = std::cos(a), s = std::sin(a);
   const float nx = (ball_.vx * c - ball_.vy * s) * 0.3f, ny = (ball_.vx * s + ball_.vy * c) * 0.3f;
@@ -788,8 +829,9 @@ void FootballEnv::Tackles() {
     ball_.vy = uy * 4.0f;
     ball_.vz = static_cast<float>(rng().Uniform(0.5, 1.5));
     owner_ = -1;
-    players_[c].no_claim = 0.3f;
+    players_[c].no_claim = 0.3f;  // [DES] the tackled carrier is off balance
     last_toucher_ = q;
+    ++events_.tackles;
     return;
   }
 }
@@ -798,35 +840,43 @@ void FootballEnv::KeeperSave() {
   const int k = right_player(0);
   Player& kp = players_[k];
   if (kp.brain != Brain::kKeeper || kp.no_claim > 0) return;
-  // The ball passes the keeper's lateral line in this substep.
-  const float x0 = ball_.x - ball_.vx * kDt;
-  if (!(x0 < kp.x && ball_.x >= kp.x)) return;
-  const float t = (kp.x - x0) / std::max(ball_.x - x0, 1e-6f);
-  const float yc = ball_.y - ball_.vy * kDt * (1.0f - t);
-  const float zc = ball_.z - ball_.vz * kDt * (1.0f - t);
-  // R8's reach [DES, calibrated with T4]: 1.9 m for a ball on him within 0.25 s (a reflex
-  // dive), growing to 4.3 m with 0.8 s of warning, times a dive quality drawn in [0.75, 1.25]
-  // per shot, measured from where he stood when the ball was first bound for goal (his run
-  // towards the path is the dive's approach, not extra reach).
-  const float reach = bound_reach_scale_ * (1.9f + 2.4f * Clamp01((bound_time_ - 0.25f) / 0.55f));
-  if (std::abs(yc - bound_keeper_y_) > reach || zc >= 2.4f) return;
+  // R8 judges the shot where its 2D path comes closest to where the keeper stood when it was
+  // first bound for goal (his run towards the path is the dive's approach, not extra reach), or
+  // on the last substep before the line if that comes first.
+  const float v = Len(ball_.vx, ball_.vy);
+  if (v < 0.1f) return;
+  const float ux = ball_.vx / v, uy = ball_.vy / v;
+  const float kx = bound_keeper_x_ - ball_.x, ky = bound_keeper_y_ - ball_.y;
+  const float ahead = kx * ux + ky * uy;  // how far along the path the closest point still is
+  const bool at_line = ball_.x + ball_.vx * kDt >= kGoalLineX;
+  if (ahead > v * kDt && !at_line) return;
+  const float r = std::abs(kx * uy - ky * ux);  // the keeper's distance from the path
+  ++events_.keeper_checks;
+  bound_judged_ = true;  // one judgement per shot
+  // R8's reach [DES, calibrated with T4]: 2.0 m for a ball on him within 0.25 s (a reflex dive),
+  // growing to 4.2 m with 0.8 s of warning, times a dive quality drawn in [0.75, 1.25] per shot.
+  // The spec's starting point, 0.9 + 2.6 clamp((t - 0.25) / 0.35), let every 11 m shot in (1.00
+  // against 0.60-0.80) and stopped 20 m ones (0.02 against 0.10-0.30).
+  const float reach =
+      bound_reach_scale_ * (2.0f + 2.2f * Clamp01((bound_time_ - 0.25f) / 0.55f));
+  if (r > reach || ball_.z >= 2.4f) return;
   const float speed = std::sqrt(ball_.vx * ball_.vx + ball_.vy * ball_.vy + ball_.vz * ball_.vz);
   if (speed < 18.0f || shot_age_ > 1.0f) {
+    ++events_.catches;
     TakeOwnership(k);  // a catch: the right team has the ball
     return;
   }
   // A parry: loose, away from goal within 60 degrees, at 0.3 |v| + 2.5 |v_keeper|, 1.2 m/s up.
+  ++events_.parries;
   const float a = kPi + static_cast<float>(rng().Uniform(-60.0, 60.0)) * kDeg;
   const float out = 0.3f * speed + 2.5f * Len(kp.vx, kp.vy);
-  ball_.x = kp.x - 0.3f;
-  ball_.y = yc;
+  ball_.x = std::min(ball_.x, kGoalLineX - 0.5f);
   ball_.vx = std::cos(a) * out;
   ball_.vy = std::sin(a) * out;
   ball_.vz = 1.2f;
   kp.no_claim = 0.5f;
   last_toucher_ = k;
   bound_for_goal_ = false;
-  bound_time_ = 0;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -877,6 +927,7 @@ void FootballEnv::Pass(int p, int button, int steps) {
     }
   }
   last_pass_receiver_ = receiver;
+  ++events_.passes;
   // Power from the distance between p and the spot; the ball leaves from where it is.
   if (button == kLongPass) {  // a through ball: 20% of the distance further upfield
     tx += (pl.left ? 0.2f : -0.2f) * Len(tx - px, ty - py);
@@ -962,6 +1013,7 @@ void FootballEnv::Shoot(int p, int steps) {
   ball_.vy = ivy + w * (wy / wn * wp - ivy);
   ball_.vz = ivz + w * (wz / wn * wp - ivz);
   shot_age_ = 0;
+  ++events_.shots;
 }
 
 }  // namespace cadp::football

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_format.h"
 #include "core/envs/combat/scripted.h"
 #include "core/envs/football/football_env.h"
 #include "core/envs/football/football_scripts.h"
@@ -263,6 +264,67 @@ TEST(FootballPhysicsTest, GoalMouthAndLines) {
   EXPECT_TRUE(env->end_flags().out_of_play);
 }
 
+// R4: a ball faster than 20 m/s relative to an outfielder goes past his feet untouched; at
+// 12 m/s he traps it or it bounces off him (once).
+TEST(FootballRuleTest, TrapOnlyBelowTwentyMetresPerSecond) {
+  for (const float speed : {28.0f, 12.0f}) {
+    auto env = Make(k3v1);
+    env->Reset();
+    const int cb = env->right_player(1);
+    Player& d = env->mutable_players()[cb];
+    d.x = -15;
+    d.y = 20;
+    d.vx = d.vy = d.want_vx = d.want_vy = 0;
+    d.fx = -1;
+    d.fy = 0;
+    Ball& b = env->mutable_ball();
+    b = Ball();
+    b.x = -18;
+    b.y = 20;
+    b.vx = speed;
+    for (int k = 0; k < 60 && !env->end_flags().any(); ++k) env->SubstepForTest();
+    const int touched = env->events().trap_fails + (env->owner() == cb ? 1 : 0);
+    if (speed > 20) {
+      EXPECT_EQ(touched, 0) << speed;
+      EXPECT_GT(env->ball().x, d.x + 1) << speed;
+    } else {
+      EXPECT_EQ(touched, 1) << speed;
+    }
+  }
+}
+
+// R8: a shot bound for goal is judged once, where its path passes the keeper; a slow one on him
+// is caught, and a shot far outside his reach goes in.
+TEST(FootballRuleTest, KeeperJudgesEachShotOnce) {
+  struct Case {
+    float keeper_y, aim_y, speed;
+    bool goal;
+  };
+  for (const Case& c : {Case{0.0f, 0.0f, 15.0f, false}, Case{-3.0f, 3.3f, 28.0f, true}}) {
+    auto env = Make(k3v1);
+    env->Reset();
+    Player& k = env->mutable_players()[env->right_player(0)];
+    k.x = 54.3f;
+    k.y = c.keeper_y;
+    k.vx = k.vy = k.want_vx = k.want_vy = 0;
+    Ball& b = env->mutable_ball();
+    b = Ball();
+    b.x = 45;
+    const float dx = 55.17f - b.x, dy = c.aim_y, d = std::hypot(dx, dy);
+    b.vx = c.speed * dx / d;
+    b.vy = c.speed * dy / d;
+    for (int t = 0; t < 150 && !env->end_flags().any() && env->owner() < 0; ++t) {
+      env->SubstepForTest();
+    }
+    EXPECT_EQ(env->events().keeper_checks, 1) << c.aim_y;
+    EXPECT_EQ(env->end_flags().goal, c.goal) << c.aim_y;
+    if (!c.goal) {
+      EXPECT_EQ(env->owner(), env->right_player(0));
+      EXPECT_EQ(env->events().catches, 1);
+    }
+  }
+}
+
 // A goal pays +100 and is the win; another end pays -1 (the wrapper).
 TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   auto env = Make(k3v1);
@@ -384,9 +446,33 @@ struct Stats {
   double length = 0;
   int possession_changes = 0, limits = 0;
   double change_step = 0;  // mean step of the possession change, over those episodes
+  FootballEvents events;   // summed over the episodes
+  int episodes_with_shot = 0;
   double win_rate() const { return static_cast<double>(wins) / episodes; }
   double mean_length() const { return length / episodes; }
+  // One line of the rule events behind the rates (why attacks fail).
+  std::string EventLine() const {
+    const FootballEvents& e = events;
+    return absl::StrFormat(
+        "episodes %d: with a shot %d, passes %d, shots %d, trap fails %d, tackles %d, keeper "
+        "judgements %d (catches %d, parries %d), hands %d, possession lost %d, time limits %d",
+        episodes, episodes_with_shot, e.passes, e.shots, e.trap_fails, e.tackles,
+        e.keeper_checks, e.catches, e.parries, e.keeper_hands, possession_changes, limits);
+  }
 };
+
+void AddEvents(const FootballEvents& from, Stats& s) {
+  FootballEvents& e = s.events;
+  e.passes += from.passes;
+  e.shots += from.shots;
+  e.trap_fails += from.trap_fails;
+  e.tackles += from.tackles;
+  e.keeper_checks += from.keeper_checks;
+  e.catches += from.catches;
+  e.parries += from.parries;
+  e.keeper_hands += from.keeper_hands;
+  s.episodes_with_shot += from.shots > 0;
+}
 
 using Policy = std::function<void(const FootballEnv&, int step, Rng&, std::vector<int32_t>&)>;
 
@@ -411,6 +497,7 @@ Stats Play(const std::string& scenario, const Policy& policy, int episodes, uint
         }
         s.limits += r->truncated;
         s.length += step + 1;
+        AddEvents(env->events(), s);
       }
     }
     ++s.episodes;
@@ -470,8 +557,8 @@ TEST(FootballScriptedTest, T3RunAtGoalAndShoot) {
   // The defender reaches the carrier first in most episodes (possession change).
   EXPECT_GT(a.possession_changes, a.episodes / 2);
   EXPECT_GT(c.possession_changes, c.episodes / 2);
-  std::printf("T3 run and shoot: 3v1 win %.3f; counterattack win %.3f\n", a.win_rate(),
-              c.win_rate());
+  std::printf("T3 run and shoot: 3v1 win %.3f; counterattack win %.3f\n  3v1 %s\n  counter %s\n",
+              a.win_rate(), c.win_rate(), a.EventLine().c_str(), c.EventLine().c_str());
 }
 
 // T4's custom start: agent 0 walks at goal with the ball from (x, y) m, nobody else near, our
@@ -480,6 +567,7 @@ double KeeperTrial(float x, float y, const std::vector<int>& sticks, int episode
   auto env = Make(k3v1, seed);
   Rng rng(seed);
   int goals = 0;
+  Stats stats;
   for (int e = 0; e < episodes; ++e) {
     env->Reset();
     EXPECT_TRUE(env->Step({kIdle, kIdle, kIdle}).ok());  // the kick-off step
@@ -507,17 +595,21 @@ double KeeperTrial(float x, float y, const std::vector<int>& sticks, int episode
       EXPECT_TRUE(r.ok());
       if (r->terminated) {
         goals += r->info.Won(env->spec());
+        ++stats.episodes;
+        AddEvents(env->events(), stats);
         break;
       }
       // After the shot the episode goes on; the first end decides the trial (a rebound that
       // nobody claims runs into the time limit).
     }
   }
+  std::printf("  keeper trial (%.1f, %.1f): goals %.3f, %s\n", x, y,
+              static_cast<double>(goals) / episodes, stats.EventLine().c_str());
   return static_cast<double>(goals) / episodes;
 }
 
-// T4: the keeper's reach against walking shots from 11 m and 20 m, central (section 17; the
-// keeper's calibration: R8's reach was fitted to these two).
+// T4: the keeper's reach against walking shots from 11 m and 20 m, central (section 17). This is
+// calibration, not validation: R8's reach constants were fitted to these two numbers.
 TEST(FootballScriptedTest, T4KeeperAgainstCentralShots) {
   const double near = KeeperTrial(44.5f, 0, {kTopRight, kBottomRight}, 1000, 1);
   const double far = KeeperTrial(35.5f, 0, {kTopRight, kBottomRight}, 1000, 2);
@@ -528,10 +620,10 @@ TEST(FootballScriptedTest, T4KeeperAgainstCentralShots) {
   EXPECT_LE(far, 0.30);
 }
 
-// T4's tight angle (x = 47, y = +-14 m): 5-20%. Not met yet: about 30% score (the keeper
-// starts on the line's centre and is still drifting to the near post when the shot comes; the
-// shot aims inside him). Open (FOOTBALL_STATUS.md).
-TEST(FootballScriptedTest, DISABLED_T4KeeperAgainstTightAngles) {
+// T4's tight angle (x = 47, y = +-14 m): 5-20%. Not fitted: it follows from the central fit
+// once R8 measures the keeper's distance from the path itself (it read 0.30 when the reach was
+// measured as a gap in y).
+TEST(FootballScriptedTest, T4KeeperAgainstTightAngles) {
   const double a = KeeperTrial(47, 14, {kTopRight}, 500, 3);
   const double b = KeeperTrial(47, -14, {kBottomRight}, 500, 4);
   std::printf("T4 keeper: tight angle %.3f / %.3f\n", a, b);
@@ -539,10 +631,13 @@ TEST(FootballScriptedTest, DISABLED_T4KeeperAgainstTightAngles) {
   EXPECT_LE(0.5 * (a + b), 0.20);
 }
 
-// T5's "pass then shoot" in 3 vs 1 (football_scripts.h): target 35-60%. Not met yet: about 10%
-// (1000 episodes), with possession lost in about 57% of them (mostly to the centre-back, who turns
-// onto the receiver and tackles him around the shot), and a fifth of the shots wide. Calibration is
-// open (FOOTBALL_STATUS.md).
+// T5's "pass then shoot" in 3 vs 1 (football_scripts.h): target 35-60%. Not met: 0 of 1000.
+// Every episode gets its shot off (the events line), 82% of them reach R8's judgement and nearly
+// all of those are parried: the keeper has come out 2-3 m towards the receiver, so the far-post
+// shot from about 14 m passes 1.2-2.4 m from him after 0.45 s, inside any reach that T4's 11 m
+// case allows (it needs R(0.37 s) near 2 m for a path 2 m away). A third of the first touches
+// fail. The open question is the rush (R8's damping) or the script, not the reach. Open
+// (FOOTBALL_STATUS.md).
 TEST(FootballScriptedTest, DISABLED_T5PassThenShoot) {
   FootballScriptMemory memory;
   const Stats a = Play(
@@ -551,15 +646,15 @@ TEST(FootballScriptedTest, DISABLED_T5PassThenShoot) {
         PassThenShootActions(e, memory, absl::MakeSpan(x));
       },
       1000, 1);
-  std::printf("T5 pass then shoot: 3v1 win %.3f length %.1f possession lost %d\n", a.win_rate(),
-              a.mean_length(), a.possession_changes);
+  std::printf("T5 pass then shoot: 3v1 win %.3f length %.1f\n  %s\n", a.win_rate(),
+              a.mean_length(), a.EventLine().c_str());
   EXPECT_GE(a.win_rate(), 0.35);
   EXPECT_LE(a.win_rate(), 0.60);
 }
 
-// T9's T3 > T1. Not met yet: the sprinting carrier runs straight into the pressing centre-back
-// on the x axis and loses the ball in every episode (0 of 1000), while random play scores about
-// 1% with early shots. Calibration is open (FOOTBALL_STATUS.md).
+// T9's T3 > T1. Not met: the sprinting carrier runs straight into the pressing centre-back on
+// the x axis and is tackled (685 tackles, 8 shots in 1000 episodes), while random play scores
+// about 1-2% with early shots. Open (FOOTBALL_STATUS.md).
 TEST(FootballScriptedTest, DISABLED_T9RunAndShootBeatsRandom) {
   const Stats a = Play(k3v1, RunAndShoot, 1000, 1);
   const Stats r = Play(k3v1, RandomPolicy, 1000, 2);
