@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 
@@ -35,7 +35,7 @@ double RunOnce(cadp::Environment& env, double seconds, cadp::Rng& rng) {
   while (true) {
     for (int batch = 0; batch < 256; ++batch) {
       for (int i = 0; i < s.n_agents; ++i) {
-        actions[i] = cadp::combat::RandomAvailableAction(
+        actions[i] = cadp::RandomAvailableAction(
             absl::MakeConstSpan(avail).subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
             rng);
       }

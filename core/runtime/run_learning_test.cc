@@ -20,7 +20,7 @@
 #include <string>
 #include <vector>
 
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "core/runtime/presets.h"
 #include "core/runtime/run.h"
 #include "gtest/gtest.h"
@@ -90,9 +90,9 @@ SeedResult RunSeed(uint64_t seed) {
 // 0.67 / 0.50 under CADP_GEMM=auto, seed 2 from 0.95 / 0.89 to 0.95 / 0.94).
 TEST(RunLearningTest, CadpOn3mWinsAndPrunesToTheIdentity) {
   auto focus =
-      combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 200, 1);
+      PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "focus-fire", 200, 1);
   ASSERT_TRUE(focus.ok()) << focus.status();
-  auto random = combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
+  auto random = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
   ASSERT_TRUE(random.ok()) << random.status();
   const double bar = focus->win_rate;
   EXPECT_GT(bar, random->win_rate + 0.3);
@@ -144,7 +144,7 @@ double LastTwo(const std::vector<Json>& metrics, const char* key) {
 }
 
 TEST(RunLearningTest, MappoBeatsRandomAndCadpMappoPrunesToTheIdentity) {
-  auto random = combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
+  auto random = PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), "random", 100, 1);
   ASSERT_TRUE(random.ok()) << random.status();
   const std::vector<Json> plain = RunMappo("mappo", 30000);
   const double won = LastTwo(plain, "test_battle_won_mean");

@@ -13,7 +13,7 @@
 #include "clients/cpp/cadpctl/commands.h"
 #include "clients/cpp/cadpctl/output.h"
 #include "clients/cpp/host.h"
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 
@@ -106,7 +106,7 @@ int EnvRandom(Client& client, const std::string& name, const Invocation& flags) 
 
 int EnvScript(const std::string& name, const std::string& policy, const Invocation& flags) {
   const int episodes = flags.Int32("episodes");
-  auto r = combat::PlayScriptedEpisodes(name, EnvironmentOptions(), policy, episodes,
+  auto r = PlayScriptedEpisodes(name, EnvironmentOptions(), policy, episodes,
                                         flags.Uint64("seed"));
   if (!r.ok()) return Fail(r.status());
   if (flags.Bool("json")) {

@@ -9,12 +9,11 @@ target_sources(cadp_envs PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/combat_pathing.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/combat_rules.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/combat_spawn.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/scripted.cc
 )
 target_link_libraries(cadp_envs PUBLIC absl::status absl::statusor absl::strings)
 
 if(CADP_BUILD_TESTS)
-  cadp_test(NAME combat_test SOURCES combat_test.cc scripted_test.cc LIBS cadp_envs
+  cadp_test(NAME combat_test SOURCES combat_test.cc LIBS cadp_envs
             LABELS envs)
   cadp_test(NAME combat_exploit_test SOURCES exploit_test.cc LIBS cadp_envs
             LABELS envs)

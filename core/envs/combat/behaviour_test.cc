@@ -14,7 +14,7 @@
 #include <cmath>
 #include <string>
 
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "gtest/gtest.h"
 
 namespace cadp::combat {

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 #include "gtest/gtest.h"
@@ -51,7 +51,7 @@ TEST(CombatAllocTest, StepAndWritesDoNotAllocate) {
     const long before = g_allocations.load();
     for (int step = 0; step < 400; ++step) {
       for (int i = 0; i < s.n_agents; ++i) {
-        actions[i] = combat::RandomAvailableAction(
+        actions[i] = RandomAvailableAction(
             absl::MakeConstSpan(avail).subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
             rng);
       }

@@ -1,5 +1,5 @@
 // Scripted football policies (football-sim.md section 17), reached through the shared scripted
-// runner (core/envs/combat/scripted.h: "run-and-shoot", "pass-then-shoot"; `cadpctl env-script`):
+// runner (core/envs/scripted.h: "run-and-shoot", "pass-then-shoot"; `cadpctl env-script`):
 //
 //   run-and-shoot    T3: every agent holds right and sprint; the carrier shoots once within 12 m
 //                    of the goal centre.

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "core/envs/football/football_env.h"
 #include "core/envs/football/football_scripts.h"
 #include "core/envs/registry.h"
@@ -135,14 +135,14 @@ TEST(FootballSpecTest, FramesHoldThePlayersAndTheBall) {
 }
 
 // The paths of `cadpctl env-script <scenario> random` and of recorded episodes (the shared
-// scripted-policy runner, core/envs/combat/scripted.h) reach the football scenarios.
+// scripted-policy runner, core/envs/scripted.h) reach the football scenarios.
 TEST(FootballSpecTest, RandomScriptAndRecordedEpisodes) {
-  auto r = combat::PlayScriptedEpisodes(k3v1, EnvironmentOptions(), "random", 50, 1);
+  auto r = PlayScriptedEpisodes(k3v1, EnvironmentOptions(), "random", 50, 1);
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->episodes, 50);
   EXPECT_GT(r->mean_length, 1);
   auto env = Make(k3v1);
-  auto frames = combat::RecordScriptedEpisode(*env, "random", 3);
+  auto frames = RecordScriptedEpisode(*env, "random", 3);
   ASSERT_TRUE(frames.ok()) << frames.status();
   EXPECT_EQ(static_cast<int>(frames->size()), env->episode_step() + 1);
   for (const Frame& f : *frames) EXPECT_EQ(f.units.size(), 7u);  // 6 players and the ball
@@ -152,14 +152,14 @@ TEST(FootballSpecTest, RandomScriptAndRecordedEpisodes) {
 TEST(FootballSpecTest, FootballScriptsThroughTheSharedRunner) {
   for (const char* policy : {"run-and-shoot", "pass-then-shoot"}) {
     for (const char* scenario : {k3v1, kCounter}) {
-      auto r = combat::PlayScriptedEpisodes(scenario, EnvironmentOptions(), policy, 20, 1);
+      auto r = PlayScriptedEpisodes(scenario, EnvironmentOptions(), policy, 20, 1);
       ASSERT_TRUE(r.ok()) << policy << " " << scenario << ": " << r.status();
       EXPECT_EQ(r->episodes, 20);
     }
     EXPECT_FALSE(
-        combat::PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), policy, 1, 1).ok());
+        PlayScriptedEpisodes("combat/3m", EnvironmentOptions(), policy, 1, 1).ok());
   }
-  EXPECT_FALSE(combat::PlayScriptedEpisodes(k3v1, EnvironmentOptions(), "focus-fire", 1, 1).ok());
+  EXPECT_FALSE(PlayScriptedEpisodes(k3v1, EnvironmentOptions(), "focus-fire", 1, 1).ok());
 }
 
 // ---------------------------------------------------------------------------------------------

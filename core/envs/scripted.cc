@@ -1,4 +1,4 @@
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 
 #include <cmath>
 #include <optional>
@@ -8,6 +8,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "core/envs/combat/combat_env.h"
+#include "core/envs/football/football_env.h"
+#include "core/envs/football/football_scripts.h"
 #include "core/util/status_macros.h"
 
 namespace cadp::combat {
@@ -136,6 +138,9 @@ int SmacHeuristic(const CombatEnv& env, int agent, bool rest, absl::Span<const u
 }
 
 }  // namespace
+}  // namespace cadp::combat
+
+namespace cadp {
 
 absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name) {
   if (name == "random") return ScriptedPolicy::kRandom;
@@ -177,7 +182,7 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
     return absl::InvalidArgumentError(
         absl::StrCat("expected room for ", s.n_agents, " actions, got ", actions.size()));
   }
-  const auto* combat = dynamic_cast<const CombatEnv*>(&env);
+  const auto* combat = dynamic_cast<const combat::CombatEnv*>(&env);
   const auto* football_env = dynamic_cast<const football::FootballEnv*>(&env);
   switch (policy) {
     case ScriptedPolicy::kRunAndShoot:
@@ -209,13 +214,13 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       if (combat == nullptr) {
         return absl::InvalidArgumentError("the stop script needs a combat scenario");
       }
-      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat->units()[i].alive ? kStop : kNoOp;
+      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat->units()[i].alive ? combat::kStop : combat::kNoOp;
       return absl::OkStatus();
     case ScriptedPolicy::kFocusFire:
       if (combat == nullptr) {
         return absl::InvalidArgumentError("the focus-fire script needs a combat scenario");
       }
-      for (int i = 0; i < s.n_agents; ++i) actions[i] = FocusFire(*combat, i);
+      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat::FocusFire(*combat, i);
       return absl::OkStatus();
     case ScriptedPolicy::kSmacHeuristic:
     case ScriptedPolicy::kSmacHeuristicRest: {
@@ -234,7 +239,7 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       env.WriteAvailActions(absl::MakeSpan(memory->avail));
       const bool rest = policy == ScriptedPolicy::kSmacHeuristicRest;
       for (int i = 0; i < s.n_agents; ++i) {
-        actions[i] = SmacHeuristic(*combat, i, rest,
+        actions[i] = combat::SmacHeuristic(*combat, i, rest,
                                    absl::MakeConstSpan(memory->avail)
                                        .subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
                                    memory->targets[i]);
@@ -321,4 +326,4 @@ absl::StatusOr<std::vector<Frame>> RecordScriptedEpisode(Environment& env, absl:
   return frames;
 }
 
-}  // namespace cadp::combat
+}  // namespace cadp

@@ -1,4 +1,6 @@
-// Scripted policies for combat scenarios: baselines and sanity checks of whole battles.
+// Scripted policies: baselines and sanity checks of whole episodes, for every environment family
+// (random) and per family (combat's and football's own scripts). The runner sits above the
+// families, as the registry does, so that no family depends on another.
 //
 //   random      a uniformly random available action per agent (any Environment)
 //   focus-fire  every agent attacks the lowest-health (HP + shield) enemy it can shoot - first
@@ -27,8 +29,8 @@
 //   ASSIGN_OR_RETURN(auto env, MakeEnvironment("combat/3m", {}, /*seed=*/1));
 //   ASSIGN_OR_RETURN(ScriptResult r, PlayScriptedEpisodes(*env, "focus-fire", 100, /*seed=*/1));
 //   // r.win_rate, r.mean_return, r.mean_length
-#ifndef CADP_CORE_ENVS_COMBAT_SCRIPTED_H_
-#define CADP_CORE_ENVS_COMBAT_SCRIPTED_H_
+#ifndef CADP_CORE_ENVS_SCRIPTED_H_
+#define CADP_CORE_ENVS_SCRIPTED_H_
 
 #include <cstdint>
 #include <string>
@@ -42,7 +44,7 @@
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 
-namespace cadp::combat {
+namespace cadp {
 
 enum class ScriptedPolicy {
   kRandom,
@@ -120,6 +122,6 @@ absl::StatusOr<ScriptResult> PlayScriptedEpisodes(absl::string_view scenario,
 absl::StatusOr<std::vector<Frame>> RecordScriptedEpisode(Environment& env, absl::string_view policy,
                                                          uint64_t seed);
 
-}  // namespace cadp::combat
+}  // namespace cadp
 
-#endif  // CADP_CORE_ENVS_COMBAT_SCRIPTED_H_
+#endif  // CADP_CORE_ENVS_SCRIPTED_H_

@@ -1,5 +1,5 @@
 // Scripted policies as sanity checks of whole battles (the simulator is never tuned to a script).
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 
 #include "core/envs/combat/combat_env.h"
 #include "gtest/gtest.h"
