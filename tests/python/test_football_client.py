@@ -1,4 +1,6 @@
-"""The football family in the Python client: the scripted policies of cadp_client.football."""
+"""The football family in the Python client: the scripted policies of cadp_client.football and
+the football GIF of plot.render_episode."""
+import numpy as np
 import pytest
 
 
@@ -52,3 +54,28 @@ def test_pass_then_shoot_passes_away_from_the_centre_back(cb_y, receiver, carrie
     assert policy(near, 7)[receiver] == football.SHOT
     policy(f, 0)
     assert policy.receiver == -1  # a new episode, a new plan
+
+
+def colour_fractions(image, colours, tolerance=40):
+    """The fraction of an RGB image's pixels within `tolerance` (per channel) of each colour."""
+    from matplotlib.colors import to_rgb
+    rgb = np.asarray(image.convert("RGB"), dtype=np.int32)
+    out = []
+    for c in colours:
+        ref = np.array([round(255 * v) for v in to_rgb(c)])
+        out.append(float(np.mean(np.all(np.abs(rgb - ref) <= tolerance, axis=-1))))
+    return out
+
+
+def test_combat_frames_are_not_drawn_as_a_pitch(client, tmp_path):
+    from PIL import Image
+    from cadp_client import football, plot
+    with client.create_environments("combat/3m", seed=1, record_frames=True) as envs:
+        envs.reset()
+        envs.step([[1, 1, 1]])
+        frames = envs.frames()
+    assert not football.is_football_frame(frames[0])
+    with Image.open(plot.render_episode(frames, str(tmp_path / "b.gif"))) as im:
+        assert im.n_frames == 2 and im.size == (480, 480)  # combat's square view
+        (pitch,) = colour_fractions(im, [plot.PITCH_COLOR], tolerance=10)
+    assert pitch < 0.01

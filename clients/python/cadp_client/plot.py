@@ -6,7 +6,10 @@
 import math
 from typing import List, Optional, Sequence
 
-TEAM_COLORS = ("tab:blue", "tab:red")
+from cadp_client import football
+
+TEAM_COLORS = ("tab:blue", "tab:red")  # combat: allies, enemies; football: left, right
+PITCH_COLOR, LINE_COLOR, NET_COLOR = "#3a8c3a", "white", "0.85"
 _MARKERS = {"marine": "o", "marauder": "s", "medivac": "P", "stalker": "D", "zealot": "^",
             "colossus": "X", "hydralisk": "v", "zergling": ".", "baneling": "*",
             "spine_crawler": "h"}
@@ -21,8 +24,11 @@ def _pyplot():
 
 def render_episode(frames: Sequence[dict], path: str, fps: int = 4, title: Optional[str] = None,
                    dpi: int = 80) -> str:
-    """Writes an animated GIF of recorded frames: units (blue allies, red enemies; marker by unit
-    type), health bars (shields on top, in cyan) and attack/heal lines to the current target.
+    """Writes an animated GIF of recorded frames. Combat frames: units (blue allies, red enemies;
+    marker by unit type), health bars (shields on top, in cyan) and attack/heal lines to the
+    current target. Football frames (those with a ball, football.is_football_frame): the pitch
+    with its lines, goals and penalty boxes, the left team in blue and the right in red (keepers
+    as squares, agents ringed in white with their index), the ball on top.
 
     `frames` are dicts as returned by Environments.frames() (or frame messages converted with
     cadp_client.types.frame_to_dict). Returns `path`.
@@ -32,21 +38,41 @@ def render_episode(frames: Sequence[dict], path: str, fps: int = 4, title: Optio
     plt = _pyplot()
     from matplotlib import animation
 
+    if football.is_football_frame(frames[0]):
+        fig, ax = plt.subplots(figsize=(8, 5.6))
+        fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.93)
+
+        def draw_frame(frame):
+            _draw_football(ax, frame, title)
+    else:
+        fig, ax = plt.subplots(figsize=(6, 6))
+        draw_frame = _combat_drawer(ax, frames, title)
+
+    def draw(i):
+        ax.clear()
+        draw_frame(frames[i])
+        return []
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def _combat_drawer(ax, frames: Sequence[dict], title: Optional[str]):
+    """draw(frame) for combat frames, in one square view around everything that moves in the
+    episode (at least 10 map units across)."""
     xs = [u["x"] for f in frames for u in f["units"]]
     ys = [u["y"] for f in frames for u in f["units"]]
-    # A square view around everything that moves (at least 10 map units across).
     span = max(max(xs) - min(xs), max(ys) - min(ys), 8.0) + 4.0
     cx, cy = (max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2
     x0, x1 = cx - span / 2, cx + span / 2
     y0, y1 = cy - span / 2, cy + span / 2
-    fig, ax = plt.subplots(figsize=(6, 6))
 
-    def draw(i):
-        ax.clear()
+    def draw(frame):
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
-        frame = frames[i]
         units = frame["units"]
         for u in units:
             if not u["alive"]:
@@ -73,12 +99,60 @@ def render_episode(frames: Sequence[dict], path: str, fps: int = 4, title: Optio
         alive = [sum(1 for u in units if u["alive"] and u["team"] == t) for t in (0, 1)]
         ax.set_title("%sstep %d   allies %d  enemies %d" % (
             (title + "   ") if title else "", frame["episode_step"], alive[0], alive[1]))
-        return []
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
-    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
-    plt.close(fig)
-    return path
+    return draw
+
+
+def _draw_football(ax, frame: dict, title: Optional[str]) -> None:
+    """One football frame on `ax`: the whole rim (120 x 80 m), y down as in GRF's env frame, so
+    the top touchline is at the top and the left team attacks to the right."""
+    from matplotlib import patches
+    cx, cy = football.RIM_X, football.RIM_Y  # the centre spot, in frame coordinates
+    hx, hy = football.PITCH_HALF_X, football.PITCH_HALF_Y
+    ax.set_xlim(0, 2 * cx)
+    ax.set_ylim(2 * cy, 0)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.add_patch(patches.Rectangle((0, 0), 2 * cx, 2 * cy, color=PITCH_COLOR, zorder=0))
+    line = dict(fill=False, edgecolor=LINE_COLOR, lw=1.5, zorder=1)
+    ax.add_patch(patches.Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, **line))  # touch/goal lines
+    ax.plot([cx, cx], [cy - hy, cy + hy], "-", color=LINE_COLOR, lw=1.5, zorder=1)  # halfway
+    ax.add_patch(patches.Circle((cx, cy), football.CENTRE_CIRCLE_RADIUS, **line))
+    for side in (-1, 1):
+        goal_line = cx + side * hx
+        box_x = goal_line if side < 0 else goal_line - football.BOX_DEPTH
+        ax.add_patch(patches.Rectangle((box_x, cy - football.BOX_HALF_WIDTH), football.BOX_DEPTH,
+                                       2 * football.BOX_HALF_WIDTH, **line))
+        net_x = goal_line - football.GOAL_DEPTH if side < 0 else goal_line
+        ax.add_patch(patches.Rectangle((net_x, cy - football.GOAL_HALF_WIDTH), football.GOAL_DEPTH,
+                                       2 * football.GOAL_HALF_WIDTH, facecolor=NET_COLOR,
+                                       edgecolor=LINE_COLOR, lw=1.5, zorder=1))
+        ax.plot([goal_line] * 2, [cy - football.GOAL_HALF_WIDTH, cy + football.GOAL_HALF_WIDTH],
+                "-", color=LINE_COLOR, lw=3, zorder=1)  # the mouth
+    units = frame["units"]
+    owner = -1
+    for k, u in enumerate(units):
+        if u["team"] == 2:
+            owner = int(u.get("target", -1))
+            continue
+        color = TEAM_COLORS[u["team"]]
+        keeper = u["unit_type"] == "goalkeeper"
+        agent = u["unit_type"].startswith("agent_")
+        ax.plot(u["x"], u["y"], "s" if keeper else "o", markersize=9, zorder=3,
+                markerfacecolor=color, markeredgecolor=LINE_COLOR if agent else "black",
+                markeredgewidth=2.0 if agent else 0.8)
+        if agent:
+            ax.text(u["x"], u["y"] - 1.8, u["unit_type"][len("agent_"):], color=LINE_COLOR,
+                    fontsize=10, fontweight="bold", ha="center", va="bottom", zorder=4)
+    for u in units:
+        if u["team"] == 2:
+            ax.plot(u["x"], u["y"], "o", markersize=6, markerfacecolor=LINE_COLOR,
+                    markeredgecolor="black", markeredgewidth=1.0, zorder=5)
+    with_ball = ("loose" if not 0 <= owner < len(units) else "%s %s" % (
+        ("left", "right")[units[owner]["team"]], units[owner]["unit_type"]))
+    ax.set_title("%sstep %d   ball: %s" % ((title + "   ") if title else "",
+                                           frame["episode_step"], with_ball))
 
 
 def focus_fire_actions(frame: dict, avail_actions, n_agents: int) -> List[int]:
