@@ -1,7 +1,17 @@
-"""The football family in the Python client: the scripted policies of cadp_client.football and
-the football GIF of plot.render_episode."""
+"""The football family in the Python client: the scripted policies of cadp_client.football against
+cadpctl env-script's C++ scripts, the football GIF of plot.render_episode, and the CLI's checks
+that a policy belongs to the scenario's family."""
+import json
+import re
+import subprocess
+
 import numpy as np
 import pytest
+
+from conftest import CADPCTL
+from test_python_cli import cli
+
+SCENARIOS = ("football/academy_3_vs_1_with_keeper", "football/academy_counterattack_easy")
 
 
 def frame(players, owner, step=0):
@@ -56,6 +66,54 @@ def test_pass_then_shoot_passes_away_from_the_centre_back(cb_y, receiver, carrie
     assert policy.receiver == -1  # a new episode, a new plan
 
 
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("policy", ["run-and-shoot", "pass-then-shoot"])
+def test_python_scripts_play_cadpctl_env_script_episodes(server, scenario, policy):
+    """The ports read the frames' positions, the C++ scripts the simulator's: on the same seeded
+    episodes (cadpctl env-script's seeding) they reach the same wins, returns and lengths."""
+    args = [scenario, policy, "--episodes", "25", "--seed", "4", "--json"]
+    native = subprocess.run([CADPCTL, "env-script", *args], capture_output=True, text=True,
+                            timeout=120)
+    assert native.returncode == 0, native.stderr
+    ours = cli("--address", server.address, "env-script", *args)
+    assert ours.returncode == 0, ours.stderr
+    expected, got = json.loads(native.stdout), json.loads(ours.stdout)
+    assert got["episodes"] == expected["episodes"] == 25
+    assert got["mean_length"] == pytest.approx(expected["mean_length"], abs=1e-3)
+    assert got["win_rate"] == pytest.approx(expected["win_rate"], abs=1e-6)
+    assert got["mean_return"] == pytest.approx(expected["mean_return"], abs=1e-4)
+
+
+def test_env_script_prints_env_randoms_fields(server):
+    proc = cli("--address", server.address, "env-script", SCENARIOS[0], "random", "--episodes",
+               "5", "--seed", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert re.fullmatch(r"episodes=5 mean_return=-?\d+\.\d{4} win_rate=\d\.\d{4} "
+                        r"mean_length=\d+\.\d{2}\n", proc.stdout), proc.stdout
+
+
+def test_env_random_plays_football(server):
+    proc = cli("--address", server.address, "env-random", SCENARIOS[1], "--episodes", "3")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("episodes=3 ")
+
+
+@pytest.mark.parametrize("command", [
+    ["render", SCENARIOS[0], "--policy", "focus-fire", "--out", "x.gif"],
+    ["env-script", SCENARIOS[1], "smac-heuristic"],
+    ["render", "combat/3m", "--policy", "run-and-shoot", "--out", "x.gif"],
+    ["env-script", "combat/3m", "pass-then-shoot"],
+])
+def test_a_policy_of_the_other_family_is_a_clear_error(server, tmp_path, command):
+    out = tmp_path / "x.gif"
+    proc = cli("--address", server.address, *[str(out) if a == "x.gif" else a for a in command])
+    family, other = (("football", "combat") if command[1].startswith("football/")
+                     else ("combat", "football"))
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert "is a %s policy; %s (%s) takes random, " % (other, command[1], family) in proc.stderr
+    assert not out.exists()
+
+
 def colour_fractions(image, colours, tolerance=40):
     """The fraction of an RGB image's pixels within `tolerance` (per channel) of each colour."""
     from matplotlib.colors import to_rgb
@@ -65,6 +123,28 @@ def colour_fractions(image, colours, tolerance=40):
         ref = np.array([round(255 * v) for v in to_rgb(c)])
         out.append(float(np.mean(np.all(np.abs(rgb - ref) <= tolerance, axis=-1))))
     return out
+
+
+@pytest.mark.parametrize("scenario, policy", [(SCENARIOS[0], "pass-then-shoot"),
+                                              (SCENARIOS[1], "run-and-shoot")])
+def test_render_draws_a_football_episode(server, tmp_path, scenario, policy):
+    from PIL import Image
+    from cadp_client import plot
+    out = tmp_path / "football.gif"
+    proc = cli("--address", server.address, "render", scenario, "--policy", policy, "--out",
+               str(out), "--seed", "1")
+    assert proc.returncode == 0, proc.stderr
+    n_frames = int(re.search(r": (\d+) frames", proc.stdout).group(1))
+    assert "goal " in proc.stdout  # football's win key
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == n_frames > 2
+        im.seek(1)
+        pitch, left, right, lines = colour_fractions(
+            im, [plot.PITCH_COLOR, plot.TEAM_COLORS[0], plot.TEAM_COLORS[1], plot.LINE_COLOR],
+            tolerance=25)
+    assert pitch > 0.6  # the pitch fills the picture
+    assert left > 2e-4 and right > 1e-4  # both teams' players (counted in pixels)
+    assert lines > 5e-3  # touchlines, halfway line, boxes, goals
 
 
 def test_combat_frames_are_not_drawn_as_a_pitch(client, tmp_path):

@@ -3,8 +3,14 @@
   scenarios [--prefix P]          list the registered scenarios with their sizes
   env-spec NAME [--json]          one scenario's spec (sizes, feature and action names, options)
   env-random NAME [--episodes K]  play random valid actions; print episodes, mean return, win rate
-  render NAME --policy random|focus-fire|smac-heuristic|smac-heuristic-rest --out battle.gif
-         [--seed S]               play one recorded episode and write it as an animated GIF
+  env-script NAME POLICY [--episodes K] [--seed S] [--json]
+                                  a scripted policy computed here from recorded frames; prints
+                                  episodes, mean return, win rate, mean length (cadpctl
+                                  env-script's episodes for the same seed)
+  render NAME --policy POLICY --out battle.gif [--seed S]
+                                  play one recorded episode and write it as an animated GIF
+      POLICY: random, focus-fire, smac-heuristic or smac-heuristic-rest (combat/); random,
+      run-and-shoot or pass-then-shoot (football/)
   train --preset P --scenario S [--set PATH=VALUE ...] [--t_max N] [--watch]
                                   create and start a run; prints its id
   watch RUN_ID                    a live progress line until the run finishes
@@ -29,7 +35,7 @@ import sys
 
 import numpy as np
 
-from cadp_client import plot  # plot.py imports matplotlib only when it draws
+from cadp_client import football, plot  # plot.py imports matplotlib only when it draws
 from cadp_client.client import Client
 from cadp_client.types import CadpError, DEFAULT_ADDRESS
 
@@ -63,48 +69,111 @@ def _env_spec(client: Client, args) -> int:
     return 0
 
 
+COMBAT_POLICIES = ("random", "focus-fire", "smac-heuristic", "smac-heuristic-rest")
+
+
+def _policy_family(name: str, policy: str) -> str:
+    """"football" or "combat": the family of scenario `name`, whose scripts `policy` must be one
+    of (SystemExit otherwise, before anything is created on the server)."""
+    family, policies, other = (("football", football.POLICIES, "combat")
+                               if name.startswith("football/")
+                               else ("combat", COMBAT_POLICIES, "football"))
+    if policy not in policies:
+        raise SystemExit("error: %s is a %s policy; %s (%s) takes %s" % (
+            policy, other, name, family, ", ".join(policies)))
+    return family
+
+
+def _scripted_actions(name: str, policy: str, envs, rng):
+    """The client-side script `policy` for scenario `name`, as a function (batch, episode step) ->
+    one action per agent; a fresh one per episode (smac-heuristic and pass-then-shoot keep a
+    plan). The scripts read the latest recorded frame, so `envs` needs record_frames unless the
+    policy is random."""
+    family = _policy_family(name, policy)
+    n_agents = envs.spec.n_agents
+    if policy == "random":
+        return lambda batch, step: [int(rng.choice(np.flatnonzero(row)))
+                                    for row in batch.avail_actions[0]]
+    if family == "football":
+        script = football.scripted_policy(policy)
+        return lambda batch, step: script(envs.frames()[-1], step)
+    if policy == "focus-fire":
+        return lambda batch, step: plot.focus_fire_actions(envs.frames()[-1],
+                                                           batch.avail_actions[0], n_agents)
+    targets = [-1] * n_agents  # smac-heuristic's per-episode memory
+    return lambda batch, step: plot.smac_heuristic_actions(
+        envs.frames()[-1], batch.avail_actions[0], n_agents, targets,
+        rest=policy == "smac-heuristic-rest")
+
+
+def _play_episode(envs, choose, seed=None):
+    """One episode with choose(batch, step) -> actions; (return, length, won). With `seed` the
+    reset restarts the environment's random stream."""
+    batch, total, step = envs.reset(seeds=None if seed is None else [seed]), 0.0, 0
+    while not batch.done[0]:
+        batch = envs.step([choose(batch, step)])
+        total += float(batch.reward[0])
+        step += 1
+    return total, step, batch.won(envs.spec)
+
+
 def _env_random(client: Client, args) -> int:
     rng = np.random.default_rng(args.seed)
     returns, wins = [], 0
     with client.create_environments(args.name, count=1, seed=args.seed) as envs:
+        choose = _scripted_actions(args.name, "random", envs, rng)
         for _ in range(args.episodes):
-            batch, total = envs.reset(), 0.0
-            while True:
-                avail = batch.avail_actions[0]
-                actions = [int(rng.choice(np.flatnonzero(row))) for row in avail]
-                batch = envs.step([actions])
-                total += float(batch.reward[0])
-                if batch.done[0]:
-                    wins += int(batch.won(envs.spec))
-                    break
+            total, _, won = _play_episode(envs, choose)
             returns.append(total)
+            wins += int(won)
     print("episodes=%d mean_return=%.4f win_rate=%.4f" % (
         len(returns), float(np.mean(returns)), wins / max(1, len(returns))))
     return 0
 
 
+def _env_script(client: Client, args) -> int:
+    # The episodes of cadpctl env-script NAME POLICY --seed S (environments seeded S, the first
+    # reset seeded S): a script that is an exact port plays the same episodes. random draws from
+    # numpy's generator, so only its statistics agree.
+    _policy_family(args.name, args.policy)
+    if args.episodes < 1:
+        raise SystemExit("error: --episodes must be >= 1, got %d" % args.episodes)
+    rng = np.random.default_rng(args.seed)
+    returns, lengths, wins = [], [], 0
+    with client.create_environments(args.name, count=1, seed=args.seed,
+                                    record_frames=args.policy != "random") as envs:
+        for e in range(args.episodes):
+            choose = _scripted_actions(args.name, args.policy, envs, rng)
+            total, length, won = _play_episode(envs, choose, args.seed if e == 0 else None)
+            returns.append(total)
+            lengths.append(length)
+            wins += int(won)
+    episodes = len(returns)
+    mean_return, win_rate = float(np.mean(returns)), wins / max(1, episodes)
+    mean_length = float(np.mean(lengths))
+    if args.json:  # cadpctl env-script --json's layout
+        print(json.dumps({"scenario": args.name, "policy": args.policy, "episodes": episodes,
+                          "win_rate": win_rate, "mean_return": mean_return,
+                          "mean_length": mean_length}))
+    else:
+        print("episodes=%d mean_return=%.4f win_rate=%.4f mean_length=%.2f" % (
+            episodes, mean_return, win_rate, mean_length))
+    return 0
+
+
 def _render(client: Client, args) -> int:
+    if args.policy is None:
+        args.policy = "pass-then-shoot" if args.name.startswith("football/") else "focus-fire"
+    _policy_family(args.name, args.policy)
     rng = np.random.default_rng(args.seed)
     with client.create_environments(args.name, seed=args.seed, record_frames=True) as envs:
-        batch, total = envs.reset(), 0.0
-        targets = [-1] * envs.spec.n_agents  # smac-heuristic's per-episode memory
-        while not batch.done[0]:
-            if args.policy == "focus-fire":
-                actions = plot.focus_fire_actions(envs.frames()[-1], batch.avail_actions[0],
-                                                  envs.spec.n_agents)
-            elif args.policy.startswith("smac-heuristic"):
-                actions = plot.smac_heuristic_actions(
-                    envs.frames()[-1], batch.avail_actions[0], envs.spec.n_agents, targets,
-                    rest=args.policy == "smac-heuristic-rest")
-            else:
-                actions = [int(rng.choice(np.flatnonzero(row))) for row in batch.avail_actions[0]]
-            batch = envs.step([actions])
-            total += float(batch.reward[0])
+        choose = _scripted_actions(args.name, args.policy, envs, rng)
+        total, _, won = _play_episode(envs, choose)
         frames = envs.frames()
     plot.render_episode(frames, args.out, fps=args.fps,
                         title="%s %s" % (args.name, args.policy))
-    print("wrote %s: %d frames, return %.3f, battle_won %s" % (
-        args.out, len(frames), total, batch.won(envs.spec)))
+    print("wrote %s: %d frames, return %.3f, %s %s" % (
+        args.out, len(frames), total, envs.spec.win_key or "won", won))
     return 0
 
 
@@ -282,10 +351,20 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=_env_random)
+    policies = list(COMBAT_POLICIES) + [p for p in football.POLICIES if p not in COMBAT_POLICIES]
+    p = sub.add_parser("env-script", help="a client-side scripted policy: episodes, mean return, "
+                       "win rate, mean length")
+    p.add_argument("name")
+    p.add_argument("policy", choices=policies, help="combat: %s; football: %s" % (
+        ", ".join(COMBAT_POLICIES), ", ".join(football.POLICIES)))
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="cadpctl env-script --json's layout")
+    p.set_defaults(run=_env_script)
     p = sub.add_parser("render", help="play one recorded episode and write an animated GIF")
     p.add_argument("name")
-    p.add_argument("--policy", default="focus-fire",
-                   choices=["random", "focus-fire", "smac-heuristic", "smac-heuristic-rest"])
+    p.add_argument("--policy", default=None, choices=policies,
+                   help="default focus-fire (combat), pass-then-shoot (football)")
     p.add_argument("--out", default="battle.gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fps", type=int, default=4)
