@@ -195,6 +195,12 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       if (football_env == nullptr) {
         return absl::InvalidArgumentError("the pass-then-shoot script needs a football scenario");
       }
+      if (football_env->n_agents() != 3) {
+        // Its plan (carrier agent 0, receivers 1 and 2) is 3_vs_1_with_keeper's, section 17 T5.
+        return absl::InvalidArgumentError(absl::StrCat(
+            "the pass-then-shoot script is 3_vs_1_with_keeper's (three agents, agent 0 starting "
+            "with the ball); this scenario has ", football_env->n_agents(), " agents"));
+      }
       if (memory == nullptr) {
         return absl::InvalidArgumentError(
             "the pass-then-shoot script keeps its plan across steps: pass a ScriptMemory");

@@ -66,8 +66,9 @@ def test_pass_then_shoot_passes_away_from_the_centre_back(cb_y, receiver, carrie
     assert policy.receiver == -1  # a new episode, a new plan
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
-@pytest.mark.parametrize("policy", ["run-and-shoot", "pass-then-shoot"])
+@pytest.mark.parametrize("scenario, policy", [(SCENARIOS[0], "run-and-shoot"),
+                                              (SCENARIOS[0], "pass-then-shoot"),
+                                              (SCENARIOS[1], "run-and-shoot")])
 def test_python_scripts_play_cadpctl_env_script_episodes(server, scenario, policy):
     """The ports read the frames' positions, the C++ scripts the simulator's: on the same seeded
     episodes (cadpctl env-script's seeding) they reach the same wins, returns and lengths."""
@@ -82,6 +83,19 @@ def test_python_scripts_play_cadpctl_env_script_episodes(server, scenario, polic
     assert got["mean_length"] == pytest.approx(expected["mean_length"], abs=1e-3)
     assert got["win_rate"] == pytest.approx(expected["win_rate"], abs=1e-6)
     assert got["mean_return"] == pytest.approx(expected["mean_return"], abs=1e-4)
+
+
+def test_pass_then_shoot_refuses_counterattack_as_the_server_does(server):
+    """Its plan is 3 vs 1's (carrier agent 0, receivers 1 and 2): on counterattack_easy's four
+    agents both the C++ script and the port refuse, with the same reason."""
+    args = [SCENARIOS[1], "pass-then-shoot", "--episodes", "2"]
+    native = subprocess.run([CADPCTL, "env-script", *args], capture_output=True, text=True,
+                            timeout=60)
+    ours = cli("--address", server.address, "env-script", *args)
+    for proc in (native, ours):
+        assert proc.returncode != 0 and proc.stdout == ""
+        assert "3_vs_1_with_keeper's (three agents" in proc.stderr
+        assert "this scenario has 4 agents" in proc.stderr
 
 
 def test_env_script_prints_env_randoms_fields(server):

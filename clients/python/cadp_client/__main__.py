@@ -419,7 +419,7 @@ def main(argv=None) -> int:
         with Client(args.address, timeout=args.timeout, ca_file=args.tls_ca,
                     cert_file=args.tls_cert, key_file=args.tls_key, token=args.token) as client:
             return args.run(client, args)
-    except CadpError as e:
+    except (CadpError, ValueError) as e:  # ValueError: a script that refuses the scenario
         print("error: %s" % e, file=sys.stderr)
         return 1
 

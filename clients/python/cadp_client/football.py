@@ -89,9 +89,8 @@ class PassThenShoot:
     short-passes to the attacker on the side away from him (agent 2 starts on top, agent 1
     below), who has started his diagonal run; the receiver carries the ball on the diagonal until
     RECEIVER_SHOT_RANGE metres out (at most RECEIVER_MAX_CARRY steps), turns the stick towards the
-    far post and shoots; the third agent runs right. Needs three agents (idle otherwise); on
-    counterattack_easy it plays with agents 0-2 and the rest idle. A call at step 0 starts a new
-    plan."""
+    far post and shoots; the third agent runs right. Three agents only (ValueError otherwise, as
+    the server's script refuses counterattack_easy). A call at step 0 starts a new plan."""
 
     def __init__(self):
         self.receiver = -1  # the agent the pass went to, -1 before the pass
@@ -102,9 +101,11 @@ class PassThenShoot:
         if step == 0:
             self.__init__()
         pitch = Pitch.of(frame)
-        actions = [IDLE] * len(pitch.agents)
-        if len(pitch.agents) < 3:
-            return actions
+        if len(pitch.agents) != 3:
+            raise ValueError("the pass-then-shoot script is 3_vs_1_with_keeper's (three agents, "
+                             "agent 0 starting with the ball); this scenario has %d agents"
+                             % len(pitch.agents))
+        actions = [IDLE] * 3
         if self.receiver < 0:
             cb_y = pitch.xy[pitch.first_right + 1][1]
             carrier_y = pitch.xy[pitch.agents[0]][1]

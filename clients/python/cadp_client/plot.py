@@ -197,7 +197,7 @@ def focus_fire_actions(frame: dict, avail_actions, n_agents: int) -> List[int]:
 def smac_heuristic_actions(frame: dict, avail_actions, n_agents: int, targets: List[int],
                            rest: bool = False) -> List[int]:
     """SMAC's heuristic AI (starcraft2.py get_agent_action_heuristic) from a recorded frame and
-    the masks, as the server's smac-heuristic script (core/envs/combat/scripted.h): each agent
+    the masks, as the server's smac-heuristic script (core/envs/scripted.h): each agent
     keeps its target in `targets` (one entry per agent, -1 at the start of an episode; updated in
     place) until it dies, then takes the closest living enemy (a marauder skips medivacs); a
     medivac keeps its ally until it is healed or dead, then takes the closest damaged one. In

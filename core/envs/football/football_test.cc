@@ -153,6 +153,11 @@ TEST(FootballSpecTest, FootballScriptsThroughTheSharedRunner) {
   for (const char* policy : {"run-and-shoot", "pass-then-shoot"}) {
     for (const char* scenario : {k3v1, kCounter}) {
       auto r = PlayScriptedEpisodes(scenario, EnvironmentOptions(), policy, 20, 1);
+      if (std::string(policy) == "pass-then-shoot" && scenario == kCounter) {
+        // T5's plan needs 3 vs 1's three agents.
+        EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+        continue;
+      }
       ASSERT_TRUE(r.ok()) << policy << " " << scenario << ": " << r.status();
       EXPECT_EQ(r->episodes, 20);
     }
