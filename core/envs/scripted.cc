@@ -148,6 +148,7 @@ absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name) {
   if (name == "stop") return ScriptedPolicy::kStop;
   if (name == "run-and-shoot" || name == "run_and_shoot") return ScriptedPolicy::kRunAndShoot;
   if (name == "pass-then-shoot" || name == "pass_then_shoot") return ScriptedPolicy::kPassThenShoot;
+  if (name == "pass-and-square" || name == "pass_and_square") return ScriptedPolicy::kPassAndSquare;
   if (name == "smac-heuristic" || name == "smac_heuristic") return ScriptedPolicy::kSmacHeuristic;
   if (name == "smac-heuristic-rest" || name == "smac_heuristic_rest") {
     return ScriptedPolicy::kSmacHeuristicRest;
@@ -168,8 +169,9 @@ int RandomAvailableAction(absl::Span<const uint8_t> avail_row, Rng& rng) {
 }
 
 std::vector<std::string> ScriptedPolicyNames() {
-  return {"random",        "focus-fire",     "stop", "smac-heuristic", "smac-heuristic-rest",
-          "run-and-shoot", "pass-then-shoot"};
+  return {"random",          "focus-fire",          "stop",
+          "smac-heuristic",  "smac-heuristic-rest", "run-and-shoot",
+          "pass-then-shoot", "pass-and-square"};
 }
 
 absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
@@ -192,21 +194,32 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       football::RunAndShootActions(*football_env, actions);
       return absl::OkStatus();
     case ScriptedPolicy::kPassThenShoot:
+    case ScriptedPolicy::kPassAndSquare: {
+      const char* name =
+          policy == ScriptedPolicy::kPassThenShoot ? "pass-then-shoot" : "pass-and-square";
       if (football_env == nullptr) {
-        return absl::InvalidArgumentError("the pass-then-shoot script needs a football scenario");
+        return absl::InvalidArgumentError(
+            absl::StrCat("the ", name, " script needs a football scenario"));
       }
       if (football_env->n_agents() != 3) {
-        // Its plan (carrier agent 0, receivers 1 and 2) is 3_vs_1_with_keeper's, section 17 T5.
-        return absl::InvalidArgumentError(absl::StrCat(
-            "the pass-then-shoot script is 3_vs_1_with_keeper's (three agents, agent 0 starting "
-            "with the ball); this scenario has ", football_env->n_agents(), " agents"));
+        // Its plan (carrier agent 0, receivers 1 and 2) is 3_vs_1_with_keeper's (T5, T6).
+        return absl::InvalidArgumentError(
+            absl::StrCat("the ", name,
+                         " script is 3_vs_1_with_keeper's (three agents, agent 0 starting "
+                         "with the ball); this scenario has ",
+                         football_env->n_agents(), " agents"));
       }
       if (memory == nullptr) {
         return absl::InvalidArgumentError(
-            "the pass-then-shoot script keeps its plan across steps: pass a ScriptMemory");
+            absl::StrCat("the ", name, " script keeps its plan across steps: pass a ScriptMemory"));
       }
-      football::PassThenShootActions(*football_env, memory->football, actions);
+      if (policy == ScriptedPolicy::kPassThenShoot) {
+        football::PassThenShootActions(*football_env, memory->football, actions);
+      } else {
+        football::PassAndSquareActions(*football_env, memory->football, actions);
+      }
       return absl::OkStatus();
+    }
     case ScriptedPolicy::kRandom: {
       const std::vector<uint8_t> avail = env.AvailActions();
       for (int i = 0; i < s.n_agents; ++i) {
@@ -220,7 +233,8 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       if (combat == nullptr) {
         return absl::InvalidArgumentError("the stop script needs a combat scenario");
       }
-      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat->units()[i].alive ? combat::kStop : combat::kNoOp;
+      for (int i = 0; i < s.n_agents; ++i)
+        actions[i] = combat->units()[i].alive ? combat::kStop : combat::kNoOp;
       return absl::OkStatus();
     case ScriptedPolicy::kFocusFire:
       if (combat == nullptr) {
@@ -245,10 +259,11 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       env.WriteAvailActions(absl::MakeSpan(memory->avail));
       const bool rest = policy == ScriptedPolicy::kSmacHeuristicRest;
       for (int i = 0; i < s.n_agents; ++i) {
-        actions[i] = combat::SmacHeuristic(*combat, i, rest,
-                                   absl::MakeConstSpan(memory->avail)
-                                       .subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
-                                   memory->targets[i]);
+        actions[i] =
+            combat::SmacHeuristic(*combat, i, rest,
+                                  absl::MakeConstSpan(memory->avail)
+                                      .subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
+                                  memory->targets[i]);
       }
       return absl::OkStatus();
     }

@@ -18,7 +18,7 @@
 //   smac-heuristic-rest
 //               the same with SMAC's heuristic_rest: out of range, the move along the larger of
 //               the target's x and y offsets, as SMAC's, and stop when the mask has no such move
-//   run-and-shoot, pass-then-shoot
+//   run-and-shoot, pass-then-shoot, pass-and-square
 //               football scenarios only: core/envs/football/football_scripts.h
 //
 // The scripts read the true unit positions (CombatEnv::units()), as SMAC's scripted baselines do.
@@ -54,10 +54,12 @@ enum class ScriptedPolicy {
   kSmacHeuristicRest,
   kRunAndShoot,
   kPassThenShoot,
+  kPassAndSquare,
 };
 
 // "random", "focus-fire", "stop", "smac-heuristic", "smac-heuristic-rest", "run-and-shoot" and
-// "pass-then-shoot" (or with '_' for '-'); INVALID_ARGUMENT naming them otherwise.
+// "pass-then-shoot", "pass-and-square" (or with '_' for '-'); INVALID_ARGUMENT naming them
+// otherwise.
 absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name);
 
 // What a scripted policy remembers between the steps of one episode: smac-heuristic's target per
@@ -70,7 +72,7 @@ absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name);
 struct ScriptMemory {
   std::vector<int> targets;                 // per agent: enemy k (a medivac: ally k), -1 for none
   std::vector<uint8_t> avail;               // scratch: the step's action mask
-  football::FootballScriptMemory football;  // pass-then-shoot's plan
+  football::FootballScriptMemory football;  // pass-then-shoot's and pass-and-square's plan
 };
 
 // A uniformly random available action from one agent's mask row (n_actions entries, 1 =

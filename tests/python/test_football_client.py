@@ -68,6 +68,7 @@ def test_pass_then_shoot_passes_away_from_the_centre_back(cb_y, receiver, carrie
 
 @pytest.mark.parametrize("scenario, policy", [(SCENARIOS[0], "run-and-shoot"),
                                               (SCENARIOS[0], "pass-then-shoot"),
+                                              (SCENARIOS[0], "pass-and-square"),
                                               (SCENARIOS[1], "run-and-shoot")])
 def test_python_scripts_play_cadpctl_env_script_episodes(server, scenario, policy):
     """The ports read the frames' positions, the C++ scripts the simulator's: on the same seeded

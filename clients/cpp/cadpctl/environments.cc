@@ -13,8 +13,8 @@
 #include "clients/cpp/cadpctl/commands.h"
 #include "clients/cpp/cadpctl/output.h"
 #include "clients/cpp/host.h"
-#include "core/envs/scripted.h"
 #include "core/envs/registry.h"
+#include "core/envs/scripted.h"
 #include "core/util/rng.h"
 
 namespace cadp::cadpctl {
@@ -106,8 +106,7 @@ int EnvRandom(Client& client, const std::string& name, const Invocation& flags) 
 
 int EnvScript(const std::string& name, const std::string& policy, const Invocation& flags) {
   const int episodes = flags.Int32("episodes");
-  auto r = PlayScriptedEpisodes(name, EnvironmentOptions(), policy, episodes,
-                                        flags.Uint64("seed"));
+  auto r = PlayScriptedEpisodes(name, EnvironmentOptions(), policy, episodes, flags.Uint64("seed"));
   if (!r.ok()) return Fail(r.status());
   if (flags.Bool("json")) {
     std::cout << absl::StrFormat(
@@ -208,8 +207,8 @@ CommandGroup EnvironmentCommands() {
            {episodes, seed, json},
            [](Invocation& in) { return EnvScript(in.arg(0), in.arg(1), in); },
            "  POLICY: random, focus-fire, stop, smac-heuristic or smac-heuristic-rest (combat);\n"
-           "  run-and-shoot or pass-then-shoot (football). In-process because the scripts read\n"
-           "  true unit positions, which the API does not expose.\n"},
+           "  run-and-shoot, pass-then-shoot or pass-and-square (football). In-process: the\n"
+           "  scripts read true unit positions, which the API does not expose.\n"},
           {"host",
            "SCENARIO",
            "serve this binary's simulator of SCENARIO to the server as --name (remote/...)",

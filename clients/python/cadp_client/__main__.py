@@ -10,7 +10,7 @@
   render NAME --policy POLICY --out battle.gif [--seed S]
                                   play one recorded episode and write it as an animated GIF
       POLICY: random, focus-fire, smac-heuristic or smac-heuristic-rest (combat/); random,
-      run-and-shoot or pass-then-shoot (football/)
+      run-and-shoot, pass-then-shoot or pass-and-square (football/)
   train --preset P --scenario S [--set PATH=VALUE ...] [--t_max N] [--watch]
                                   create and start a run; prints its id
   watch RUN_ID                    a live progress line until the run finishes
@@ -86,7 +86,7 @@ def _policy_family(name: str, policy: str) -> str:
 
 def _scripted_actions(name: str, policy: str, envs, rng):
     """The client-side script `policy` for scenario `name`, as a function (batch, episode step) ->
-    one action per agent; a fresh one per episode (smac-heuristic and pass-then-shoot keep a
+    one action per agent; a fresh one per episode (smac-heuristic and the passing scripts keep a
     plan). The scripts read the latest recorded frame, so `envs` needs record_frames unless the
     policy is random."""
     family = _policy_family(name, policy)
@@ -163,7 +163,7 @@ def _env_script(client: Client, args) -> int:
 
 def _render(client: Client, args) -> int:
     if args.policy is None:
-        args.policy = "pass-then-shoot" if args.name.startswith("football/") else "focus-fire"
+        args.policy = "pass-and-square" if args.name.startswith("football/") else "focus-fire"
     _policy_family(args.name, args.policy)
     rng = np.random.default_rng(args.seed)
     with client.create_environments(args.name, seed=args.seed, record_frames=True) as envs:
@@ -364,7 +364,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("render", help="play one recorded episode and write an animated GIF")
     p.add_argument("name")
     p.add_argument("--policy", default=None, choices=policies,
-                   help="default focus-fire (combat), pass-then-shoot (football)")
+                   help="default focus-fire (combat), pass-and-square (football)")
     p.add_argument("--out", default="battle.gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fps", type=int, default=4)

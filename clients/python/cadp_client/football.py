@@ -19,7 +19,7 @@ import math
 from typing import Callable, List, NamedTuple
 
 # GRF's default action set (football_env.h Action), the ones the scripts press.
-IDLE, TOP, TOP_RIGHT, RIGHT, BOTTOM_RIGHT, BOTTOM = 0, 3, 4, 5, 6, 7
+IDLE, LEFT, TOP_LEFT, TOP, TOP_RIGHT, RIGHT, BOTTOM_RIGHT, BOTTOM, BOTTOM_LEFT = range(9)
 SHORT_PASS, SHOT, SPRINT = 11, 12, 13
 
 # Pitch geometry in metres (football-sim.md section 1; football_env.h). Lines are drawn at the
@@ -34,7 +34,10 @@ CENTRE_CIRCLE_RADIUS = 9.15
 GOAL_X = 55.0
 SHOT_RANGE, RECEIVER_SHOT_RANGE, RECEIVER_MAX_CARRY = 12.0, 14.0, 6
 
-POLICIES = ("random", "run-and-shoot", "pass-then-shoot")
+# pass-and-square squares once the keeper is within SQUARE_KEEPER_RANGE, or after SQUARE_MAX_CARRY.
+SQUARE_KEEPER_RANGE, SQUARE_MAX_CARRY = 6.0, 12
+
+POLICIES = ("random", "run-and-shoot", "pass-then-shoot", "pass-and-square")
 
 
 def is_football_frame(frame: dict) -> bool:
@@ -83,41 +86,65 @@ def run_and_shoot_actions(frame: dict, step: int) -> List[int]:
     return actions
 
 
-class PassThenShoot:
-    """pass-then-shoot (football-sim.md T5), with its plan kept between calls: the carrier (agent
-    0) waits three steps for the centre-back (the second right player) to commit, then
-    short-passes to the attacker on the side away from him (agent 2 starts on top, agent 1
-    below), who has started his diagonal run; the receiver carries the ball on the diagonal until
-    RECEIVER_SHOT_RANGE metres out (at most RECEIVER_MAX_CARRY steps), turns the stick towards the
-    far post and shoots; the third agent runs right. Three agents only (ValueError otherwise, as
-    the server's script refuses counterattack_easy). A call at step 0 starts a new plan."""
+def stick_towards(dx: float, dy: float) -> int:
+    """The stick direction (action 1..8) closest to (dx, dy) metres; y points down."""
+    octant = int(round(math.atan2(dy, dx) / (math.pi / 4))) % 8
+    return (RIGHT, BOTTOM_RIGHT, BOTTOM, BOTTOM_LEFT, LEFT, TOP_LEFT, TOP, TOP_RIGHT)[octant]
+
+
+class _OpeningPass:
+    """T5 and T6's opening, with the plan kept between calls: the carrier (agent 0) waits three
+    steps for the centre-back (the second right player) to commit, then short-passes to the
+    attacker on the side away from him (agent 2 starts on top, agent 1 below), who has started his
+    diagonal run. Three agents only (ValueError otherwise, as the server's scripts refuse
+    counterattack_easy). A call at step 0 starts a new plan."""
+
+    name = ""
 
     def __init__(self):
         self.receiver = -1  # the agent the pass went to, -1 before the pass
         self.carried = 0    # steps the receiver has owned the ball
-        self.shoot_at = -1  # the carried step at which he turns the stick, then shoots
 
-    def __call__(self, frame: dict, step: int) -> List[int]:
+    def _opening(self, frame: dict, step: int):
+        """(pitch, actions, done): done is False while the opening still sets the actions."""
         if step == 0:
             self.__init__()
         pitch = Pitch.of(frame)
         if len(pitch.agents) != 3:
-            raise ValueError("the pass-then-shoot script is 3_vs_1_with_keeper's (three agents, "
-                             "agent 0 starting with the ball); this scenario has %d agents"
-                             % len(pitch.agents))
+            raise ValueError("the %s script is 3_vs_1_with_keeper's (three agents, agent 0 "
+                             "starting with the ball); this scenario has %d agents"
+                             % (self.name, len(pitch.agents)))
         actions = [IDLE] * 3
-        if self.receiver < 0:
-            cb_y = pitch.xy[pitch.first_right + 1][1]
-            carrier_y = pitch.xy[pitch.agents[0]][1]
-            free = 2 if cb_y >= carrier_y else 1
-            if step >= 3:
-                actions[free] = BOTTOM_RIGHT if free == 2 else TOP_RIGHT  # starts his run
-            if step == 3:
-                actions[0] = TOP_RIGHT if free == 2 else BOTTOM_RIGHT
-            if step == 4:
-                actions[0] = SHORT_PASS
-            if step == 5:
-                self.receiver = free
+        if self.receiver >= 0:
+            return pitch, actions, True
+        cb_y = pitch.xy[pitch.first_right + 1][1]
+        carrier_y = pitch.xy[pitch.agents[0]][1]
+        free = 2 if cb_y >= carrier_y else 1
+        if step >= 3:
+            actions[free] = BOTTOM_RIGHT if free == 2 else TOP_RIGHT  # starts his run
+        if step == 3:
+            actions[0] = TOP_RIGHT if free == 2 else BOTTOM_RIGHT
+        if step == 4:
+            actions[0] = SHORT_PASS
+        if step == 5:
+            self.receiver = free
+        return pitch, actions, False
+
+
+class PassThenShoot(_OpeningPass):
+    """pass-then-shoot (football-sim.md T5): after the opening pass the receiver carries the ball
+    on the diagonal until RECEIVER_SHOT_RANGE metres out (at most RECEIVER_MAX_CARRY steps), turns
+    the stick towards the far post and shoots; the third agent runs right."""
+
+    name = "pass-then-shoot"
+
+    def __init__(self):
+        super().__init__()
+        self.shoot_at = -1  # the carried step at which he turns the stick, then shoots
+
+    def __call__(self, frame: dict, step: int) -> List[int]:
+        pitch, actions, done = self._opening(frame, step)
+        if not done:
             return actions
         p = pitch.agents[self.receiver]
         x, y = pitch.xy[p]
@@ -140,14 +167,63 @@ class PassThenShoot:
         return actions
 
 
+class PassAndSquare(_OpeningPass):
+    """pass-and-square (football-sim.md T6): after the opening pass the receiver walks the ball
+    towards (50, 0) m until the keeper comes within SQUARE_KEEPER_RANGE metres (or
+    SQUARE_MAX_CARRY steps), then short-passes across to the third agent, who has run to
+    (46, +-4) m on the far side and shoots first time (the press buffered while the ball
+    travels)."""
+
+    name = "pass-and-square"
+
+    def __init__(self):
+        super().__init__()
+        self.phase = 0  # 0 carry, 1 pass pressed, 2 released, 3 shot pressed
+
+    def __call__(self, frame: dict, step: int) -> List[int]:
+        pitch, actions, done = self._opening(frame, step)
+        if not done:
+            return actions
+        r, o = self.receiver, 3 - self.receiver
+        p, q = pitch.agents[r], pitch.agents[o]
+        (x, y), (ox, oy) = pitch.xy[p], pitch.xy[q]
+        kx, ky = pitch.xy[pitch.first_right]
+        tx, ty = 46.0, 4.0 if y < 0 else -4.0  # the far side of the goal, 9 m out
+        if math.hypot(tx - ox, ty - oy) > 1.0:
+            actions[o] = stick_towards(tx - ox, ty - oy)
+        if self.phase == 0:
+            if pitch.owner == p:
+                self.carried += 1
+            if self.carried == 0:
+                actions[r] = BOTTOM_RIGHT if y < 0 else TOP_RIGHT  # the magnet brings him
+            elif (math.hypot(kx - x, ky - y) < SQUARE_KEEPER_RANGE
+                  or self.carried >= SQUARE_MAX_CARRY):
+                actions[r] = stick_towards(ox - x, oy - y)  # the keeper is drawn: aim across
+                self.phase = 1
+            else:
+                actions[r] = stick_towards(50.0 - x, -y)
+        elif self.phase == 1:
+            actions[r] = SHORT_PASS
+            self.phase = 2
+        elif self.phase == 2:
+            if pitch.owner != p:  # the pass is away: a first-time shot
+                actions[o] = SHOT
+                self.phase = 3
+        elif pitch.owner == q:
+            actions[o] = SHOT
+        return actions
+
+
 def scripted_policy(name: str) -> Callable[[dict, int], List[int]]:
-    """The scripted football policy `name` ("run-and-shoot" or "pass-then-shoot") as a function
-    (frame, episode step) -> one action per agent; a new one for each environment, since
-    pass-then-shoot keeps a plan. ValueError for any other name ("random" needs the masks: the
-    CLI plays it for every family)."""
+    """The scripted football policy `name` ("run-and-shoot", "pass-then-shoot" or
+    "pass-and-square") as a function (frame, episode step) -> one action per agent; a new one for
+    each environment, since the passing scripts keep a plan. ValueError for any other name
+    ("random" needs the masks: the CLI plays it for every family)."""
     if name == "run-and-shoot":
         return run_and_shoot_actions
     if name == "pass-then-shoot":
         return PassThenShoot()
+    if name == "pass-and-square":
+        return PassAndSquare()
     raise ValueError("no scripted football policy %r (%s)" % (
         name, ", ".join(p for p in POLICIES if p != "random")))

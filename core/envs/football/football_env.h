@@ -174,11 +174,11 @@ struct Ball {
 // attack failed: a missed first touch, a tackle, a save) and for docs; not observed by agents.
 struct FootballEvents {
   int passes = 0, shots = 0;
-  int trap_fails = 0;      // R4: a loose ball within reach that bounced off (0.3 x its speed)
-  int tackles = 0;         // R9: the ball knocked loose from the carrier
-  int keeper_checks = 0;   // R8: a ball bound for goal reached the keeper's closest approach
+  int trap_fails = 0;     // R4: a loose ball within reach that bounced off (0.3 x its speed)
+  int tackles = 0;        // R9: the ball knocked loose from the carrier
+  int keeper_checks = 0;  // R8: a ball bound for goal reached the keeper's closest approach
   int catches = 0, parries = 0;
-  int keeper_hands = 0;    // R8: a loose ball in the box caught within 1.2 m
+  int keeper_hands = 0;  // R8: a loose ball in the box caught within 1.2 m
 };
 
 // What the right team perceives: everyone's position and velocity, the ball and its owner, as
@@ -275,7 +275,7 @@ class FootballEnv final : public Environment {
   // The right team's lagged view (R9), and its carrier (a left owner, or -1).
   const Perception& Seen() const;
   int SeenCarrier() const;
-  void Perceive();  // records this substep's positions in the reaction-delay ring
+  void Perceive();         // records this substep's positions in the reaction-delay ring
   void ResetPerception();  // fills the ring with the present (reset, test setups)
   float DesiredSpeed(const Player& pl) const;
   float StepReward(const EndFlags& end, bool at_limit);
@@ -299,11 +299,11 @@ class FootballEnv final : public Environment {
   int perception_head_ = 0;
   // A shot or pass bound for the right goal (R8's save logic).
   bool bound_for_goal_ = false;
-  bool bound_judged_ = false;    // R8 has judged this shot (save or beaten)
-  float bound_time_ = 0;         // s since the ball was first seen bound for goal
+  bool bound_judged_ = false;                      // R8 has judged this shot (save or beaten)
+  float bound_time_ = 0;                           // s since the ball was first seen bound for goal
   float bound_keeper_x_ = 0, bound_keeper_y_ = 0;  // where the keeper stood at that moment
-  float bound_reach_scale_ = 1;  // and the quality of his dive, drawn then
-  float shot_age_ = 1e9f;        // s since the last shot was kicked
+  float bound_reach_scale_ = 1;                    // and the quality of his dive, drawn then
+  float shot_age_ = 1e9f;                          // s since the last shot was kicked
   // Ball prediction at 0.1 s intervals (R4's magnet, R8) and each player's intercept.
   static constexpr int kHorizon = 30;
   std::array<float, kHorizon> pred_x_{}, pred_y_{}, pred_z_{};

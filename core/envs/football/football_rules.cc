@@ -392,8 +392,8 @@ void FootballEnv::DecidePresser(int p) {
   float best = -1e9f;
   for (int i = 0; i < scenario_.n_agents; ++i) {
     const int a = agent_player(i);
-    const float danger = (1.0f - Len(v.x[a] - px, v.y[a] - py) / 110.0f) * 0.95f +
-                         (a == c ? 0.05f : 0);
+    const float danger =
+        (1.0f - Len(v.x[a] - px, v.y[a] - py) / 110.0f) * 0.95f + (a == c ? 0.05f : 0);
     if (danger > best) {
       best = danger;
       marked = a;
@@ -696,7 +696,7 @@ void FootballEnv::Substep(int k) {
       bound_judged_ = false;
       bound_keeper_x_ = players_[right_player(0)].x;
       bound_keeper_y_ = players_[right_player(0)].y;
-      bound_reach_scale_ = static_cast<float>(rng().Uniform(0.75, 1.25));  // the dive's quality  // the dive's quality
+      bound_reach_scale_ = static_cast<float>(rng().Uniform(0.75, 1.25));  // the dive's quality
     }
     bound_time_ = bound ? bound_time_ + kDt : 0;
     bound_for_goal_ = bound;
@@ -857,8 +857,7 @@ void FootballEnv::KeeperSave() {
   // growing to 4.2 m with 0.8 s of warning, times a dive quality drawn in [0.75, 1.25] per shot.
   // The spec's starting point, 0.9 + 2.6 clamp((t - 0.25) / 0.35), let every 11 m shot in (1.00
   // against 0.60-0.80) and stopped 20 m ones (0.02 against 0.10-0.30).
-  const float reach =
-      bound_reach_scale_ * (2.0f + 2.2f * Clamp01((bound_time_ - 0.25f) / 0.55f));
+  const float reach = bound_reach_scale_ * (2.0f + 2.2f * Clamp01((bound_time_ - 0.25f) / 0.55f));
   if (r > reach || ball_.z >= 2.4f) return;
   const float speed = std::sqrt(ball_.vx * ball_.vx + ball_.vy * ball_.vy + ball_.vz * ball_.vz);
   if (speed < 18.0f || shot_age_ > 1.0f) {
