@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 #include "core/envs/registry.h"
 #include "core/util/rng.h"
 #include "gtest/gtest.h"
@@ -31,8 +31,12 @@ namespace cadp {
 namespace {
 
 TEST(CombatAllocTest, StepAndWritesDoNotAllocate) {
-  for (const char* name : {"combat/5m_vs_6m", "combat/corridor", "combat/MMM2", "combat/2c_vs_64zg",
-                           "combat/protoss_10_vs_11", "combat/terran_5_vs_5"}) {
+  // The football scenarios share this check (core/envs/football/football_env.h makes the same
+  // promise).
+  for (const char* name :
+       {"combat/5m_vs_6m", "combat/corridor", "combat/MMM2", "combat/2c_vs_64zg",
+        "combat/protoss_10_vs_11", "combat/terran_5_vs_5", "football/academy_3_vs_1_with_keeper",
+        "football/academy_counterattack_easy"}) {
     SCOPED_TRACE(name);
     auto made = MakeEnvironment(name, EnvironmentOptions(), 1);
     ASSERT_TRUE(made.ok());
@@ -47,7 +51,7 @@ TEST(CombatAllocTest, StepAndWritesDoNotAllocate) {
     const long before = g_allocations.load();
     for (int step = 0; step < 400; ++step) {
       for (int i = 0; i < s.n_agents; ++i) {
-        actions[i] = combat::RandomAvailableAction(
+        actions[i] = RandomAvailableAction(
             absl::MakeConstSpan(avail).subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
             rng);
       }

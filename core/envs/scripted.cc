@@ -1,4 +1,4 @@
-#include "core/envs/combat/scripted.h"
+#include "core/envs/scripted.h"
 
 #include <cmath>
 #include <optional>
@@ -8,6 +8,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "core/envs/combat/combat_env.h"
+#include "core/envs/football/football_env.h"
+#include "core/envs/football/football_scripts.h"
 #include "core/util/status_macros.h"
 
 namespace cadp::combat {
@@ -136,11 +138,17 @@ int SmacHeuristic(const CombatEnv& env, int agent, bool rest, absl::Span<const u
 }
 
 }  // namespace
+}  // namespace cadp::combat
+
+namespace cadp {
 
 absl::StatusOr<ScriptedPolicy> ParseScriptedPolicy(absl::string_view name) {
   if (name == "random") return ScriptedPolicy::kRandom;
   if (name == "focus-fire" || name == "focus_fire") return ScriptedPolicy::kFocusFire;
   if (name == "stop") return ScriptedPolicy::kStop;
+  if (name == "run-and-shoot" || name == "run_and_shoot") return ScriptedPolicy::kRunAndShoot;
+  if (name == "pass-then-shoot" || name == "pass_then_shoot") return ScriptedPolicy::kPassThenShoot;
+  if (name == "pass-and-square" || name == "pass_and_square") return ScriptedPolicy::kPassAndSquare;
   if (name == "smac-heuristic" || name == "smac_heuristic") return ScriptedPolicy::kSmacHeuristic;
   if (name == "smac-heuristic-rest" || name == "smac_heuristic_rest") {
     return ScriptedPolicy::kSmacHeuristicRest;
@@ -161,7 +169,9 @@ int RandomAvailableAction(absl::Span<const uint8_t> avail_row, Rng& rng) {
 }
 
 std::vector<std::string> ScriptedPolicyNames() {
-  return {"random", "focus-fire", "stop", "smac-heuristic", "smac-heuristic-rest"};
+  return {"random",          "focus-fire",          "stop",
+          "smac-heuristic",  "smac-heuristic-rest", "run-and-shoot",
+          "pass-then-shoot", "pass-and-square"};
 }
 
 absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, Rng& rng,
@@ -174,8 +184,42 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
     return absl::InvalidArgumentError(
         absl::StrCat("expected room for ", s.n_agents, " actions, got ", actions.size()));
   }
-  const auto* combat = dynamic_cast<const CombatEnv*>(&env);
+  const auto* combat = dynamic_cast<const combat::CombatEnv*>(&env);
+  const auto* football_env = dynamic_cast<const football::FootballEnv*>(&env);
   switch (policy) {
+    case ScriptedPolicy::kRunAndShoot:
+      if (football_env == nullptr) {
+        return absl::InvalidArgumentError("the run-and-shoot script needs a football scenario");
+      }
+      football::RunAndShootActions(*football_env, actions);
+      return absl::OkStatus();
+    case ScriptedPolicy::kPassThenShoot:
+    case ScriptedPolicy::kPassAndSquare: {
+      const char* name =
+          policy == ScriptedPolicy::kPassThenShoot ? "pass-then-shoot" : "pass-and-square";
+      if (football_env == nullptr) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("the ", name, " script needs a football scenario"));
+      }
+      if (football_env->n_agents() != 3) {
+        // Its plan (carrier agent 0, receivers 1 and 2) is 3_vs_1_with_keeper's (T5, T6).
+        return absl::InvalidArgumentError(
+            absl::StrCat("the ", name,
+                         " script is 3_vs_1_with_keeper's (three agents, agent 0 starting "
+                         "with the ball); this scenario has ",
+                         football_env->n_agents(), " agents"));
+      }
+      if (memory == nullptr) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("the ", name, " script keeps its plan across steps: pass a ScriptMemory"));
+      }
+      if (policy == ScriptedPolicy::kPassThenShoot) {
+        football::PassThenShootActions(*football_env, memory->football, actions);
+      } else {
+        football::PassAndSquareActions(*football_env, memory->football, actions);
+      }
+      return absl::OkStatus();
+    }
     case ScriptedPolicy::kRandom: {
       const std::vector<uint8_t> avail = env.AvailActions();
       for (int i = 0; i < s.n_agents; ++i) {
@@ -189,13 +233,14 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       if (combat == nullptr) {
         return absl::InvalidArgumentError("the stop script needs a combat scenario");
       }
-      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat->units()[i].alive ? kStop : kNoOp;
+      for (int i = 0; i < s.n_agents; ++i)
+        actions[i] = combat->units()[i].alive ? combat::kStop : combat::kNoOp;
       return absl::OkStatus();
     case ScriptedPolicy::kFocusFire:
       if (combat == nullptr) {
         return absl::InvalidArgumentError("the focus-fire script needs a combat scenario");
       }
-      for (int i = 0; i < s.n_agents; ++i) actions[i] = FocusFire(*combat, i);
+      for (int i = 0; i < s.n_agents; ++i) actions[i] = combat::FocusFire(*combat, i);
       return absl::OkStatus();
     case ScriptedPolicy::kSmacHeuristic:
     case ScriptedPolicy::kSmacHeuristicRest: {
@@ -214,10 +259,11 @@ absl::Status ScriptedActionsInto(const Environment& env, ScriptedPolicy policy, 
       env.WriteAvailActions(absl::MakeSpan(memory->avail));
       const bool rest = policy == ScriptedPolicy::kSmacHeuristicRest;
       for (int i = 0; i < s.n_agents; ++i) {
-        actions[i] = SmacHeuristic(*combat, i, rest,
-                                   absl::MakeConstSpan(memory->avail)
-                                       .subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
-                                   memory->targets[i]);
+        actions[i] =
+            combat::SmacHeuristic(*combat, i, rest,
+                                  absl::MakeConstSpan(memory->avail)
+                                      .subspan(static_cast<size_t>(i) * s.n_actions, s.n_actions),
+                                  memory->targets[i]);
       }
       return absl::OkStatus();
     }
@@ -301,4 +347,4 @@ absl::StatusOr<std::vector<Frame>> RecordScriptedEpisode(Environment& env, absl:
   return frames;
 }
 
-}  // namespace cadp::combat
+}  // namespace cadp
