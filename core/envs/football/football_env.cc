@@ -263,6 +263,7 @@ void FootballEnv::DoReset() {
   shot_age_ = 1e9f;
   std::fill(checkpoints_.begin(), checkpoints_.end(), 0);
   events_ = FootballEvents();
+  pred_valid_ = false;
   ResetPerception();
 }
 

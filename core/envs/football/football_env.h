@@ -306,7 +306,11 @@ class FootballEnv final : public Environment {
   float shot_age_ = 1e9f;                          // s since the last shot was kicked
   // Ball prediction at 0.1 s intervals (R4's magnet, R8) and each player's intercept.
   static constexpr int kHorizon = 30;
-  std::array<float, kHorizon> pred_x_{}, pred_y_{}, pred_z_{};
+  // A ring: predicted(k) is the ball (k + 1) x 0.1 s ahead of the last Decide.
+  std::array<Ball, kHorizon> pred_{};
+  int pred_head_ = 0;
+  bool pred_valid_ = false;  // false after a reset: the next prediction starts afresh
+  const Ball& predicted(int k) const { return pred_[(pred_head_ + k) % kHorizon]; }
   std::vector<float> intercept_t_;
   std::vector<float> intercept_x_, intercept_y_;
   std::array<int, 2> fastest_{-1, -1};  // per team: the fastest interceptor of a loose ball

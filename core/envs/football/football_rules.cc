@@ -176,16 +176,38 @@ int FootballEnv::SeenCarrier() const {
 // ---------------------------------------------------------------------------------------------
 // Decisions, once per env step.
 
+namespace {
+
+// One 0.1 s step of the prediction: ten substeps, none for a ball at rest on the grass.
+void PredictStep(Ball& b) {
+  const bool resting = b.vx == 0 && b.vy == 0 && b.z <= kBallRadius && b.vz <= 0.001f;
+  for (int s = 0; s < kSubsteps && !resting; ++s) FootballEnv::IntegrateBall(b);
+}
+
+bool SameFlight(const Ball& a, const Ball& b) {
+  return a.x == b.x && a.y == b.y && a.z == b.z && a.vx == b.vx && a.vy == b.vy && a.vz == b.vz;
+}
+
+}  // namespace
+
 void FootballEnv::PredictBall() {
+  // A ball that has only flown since the last prediction is where that prediction put it one
+  // step on (bit for bit: the same integrator from the same state); then the old prediction
+  // holds one step shifted and only its last step is new (10 substeps instead of 300).
+  if (pred_valid_ && SameFlight(ball_, pred_[pred_head_])) {
+    Ball next = pred_[(pred_head_ + kHorizon - 1) % kHorizon];
+    PredictStep(next);
+    pred_[pred_head_] = next;  // the consumed step's slot becomes the new last step
+    pred_head_ = (pred_head_ + 1) % kHorizon;
+    return;
+  }
   Ball b = ball_;
   for (int k = 0; k < kHorizon; ++k) {
-    // A ball at rest on the grass stays there: no need to integrate it further.
-    const bool resting = b.vx == 0 && b.vy == 0 && b.z <= kBallRadius && b.vz <= 0.001f;
-    for (int s = 0; s < kSubsteps && !resting; ++s) IntegrateBall(b);
-    pred_x_[k] = b.x;
-    pred_y_[k] = b.y;
-    pred_z_[k] = b.z;
+    PredictStep(b);
+    pred_[k] = b;
   }
+  pred_head_ = 0;
+  pred_valid_ = true;
 }
 
 void FootballEnv::ComputeIntercepts() {
@@ -196,18 +218,19 @@ void FootballEnv::ComputeIntercepts() {
     float t = -1;
     for (int k = 0; k < kHorizon; ++k) {
       const float tk = 0.1f * static_cast<float>(k + 1);
-      if (pred_z_[k] > 0.5f || tk < pl.no_claim) continue;
-      const float d = Len(pred_x_[k] - pl.x, pred_y_[k] - pl.y) - 1.0f;
+      const Ball& at = predicted(k);
+      if (at.z > 0.5f || tk < pl.no_claim) continue;
+      const float d = Len(at.x - pl.x, at.y - pl.y) - 1.0f;
       if (d <= std::max(0.0f, tk - 0.1f) * pl.top_speed) {
         t = tk;
-        intercept_x_[p] = pred_x_[k];
-        intercept_y_[p] = pred_y_[k];
+        intercept_x_[p] = at.x;
+        intercept_y_[p] = at.y;
         break;
       }
     }
     if (t < 0) {
-      intercept_x_[p] = pred_x_[kHorizon - 1];
-      intercept_y_[p] = pred_y_[kHorizon - 1];
+      intercept_x_[p] = predicted(kHorizon - 1).x;
+      intercept_y_[p] = predicted(kHorizon - 1).y;
       t = 0.1f * kHorizon + Len(intercept_x_[p] - pl.x, intercept_y_[p] - pl.y) / pl.top_speed;
     }
     intercept_t_[p] = t;
