@@ -447,7 +447,8 @@ float FootballEnv::StepReward(const EndFlags& end, bool at_limit) {
           r += 0.1f * static_cast<float>(10 - checkpoints_[i]);
           checkpoints_[i] = 10;
         } else if (owner_ == p) {
-          const float dx = players_[p].x / kXScale - 1.0f, dy = players_[p].y / kYScale;
+          // GRF measures the ball's distance to the goal (o['ball']), the owner's ball here.
+          const float dx = ball_.x / kXScale - 1.0f, dy = ball_.y / kYScale;
           const float d = std::sqrt(dx * dx + dy * dy);
           while (checkpoints_[i] < 10 &&
                  d <= 0.99f - static_cast<float>(checkpoints_[i]) * 0.8f / 9.0f) {

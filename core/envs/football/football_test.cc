@@ -362,6 +362,8 @@ TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   ASSERT_TRUE(r.ok());
   EXPECT_TRUE(r->truncated);
   EXPECT_EQ(r->reward, -1.0f);
+  // The wrapper's info["episode_limit"]: a learner bootstraps through the timeout.
+  EXPECT_TRUE(r->info.episode_limit);
 
   // GRF's scoring reward: +1 for the goal, nothing else.
   auto scoring = Make(k3v1, 1, Opts("reward", "scoring"));
@@ -372,6 +374,119 @@ TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   r = scoring->Step({kIdle, kIdle, kIdle});
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->reward, 1.0f);
+}
+
+// R12's reward=checkpoints (GRF's CheckpointRewardWrapper): 0.1 for each ring of the ball's
+// distance to the goal first reached while the agent's own player owns it, averaged over the
+// agents; a goal pays the rings not yet collected. The carrier stands 20.9 m out, his ball
+// (0.45 m ahead) 20.45 m: inside the eighth ring (20.0 m... 0.3678 env units) only by the ball's
+// distance, so 8 rings, not 7.
+TEST(FootballRewardTest, CheckpointRingsFollowTheBall) {
+  auto env = Make(k3v1, 1, Opts("reward", "checkpoints"));
+  env->Reset();
+  env->set_right_team_idle_for_test(true);
+  const int a = env->agent_player(0);
+  Player& pl = env->mutable_players()[a];
+  pl.x = 34.1f;
+  pl.y = 0;
+  pl.vx = pl.vy = 0;
+  pl.fx = 1;
+  pl.fy = 0;
+  env->SetOwnerForTest(a);
+  auto r = env->Step({kIdle, kIdle, kIdle});  // the kick-off step: nobody moves
+  ASSERT_TRUE(r.ok());
+  EXPECT_NEAR(r->reward, 0.8 / 3, 1e-5);
+  r = env->Step({kIdle, kIdle, kIdle});  // the same rings are not paid twice
+  ASSERT_TRUE(r.ok());
+  EXPECT_NEAR(r->reward, 0.0, 1e-6);
+  Ball& b = env->mutable_ball();  // a goal pays what is left: 0.2 to agent 0, 1.0 to the others
+  env->SetOwnerForTest(-1);
+  b.x = 53;
+  b.y = 0;
+  b.z = kBallRadius;
+  b.vx = 25;
+  b.vy = b.vz = 0;
+  r = env->Step({kIdle, kIdle, kIdle});
+  ASSERT_TRUE(r.ok());
+  EXPECT_NEAR(r->reward, (1.2 + 2.0 + 2.0) / 3, 1e-5);
+}
+
+// R7's aim (section 7.1): the stick's angle to the goal direction picks the side, 2.07 m off
+// centre at 45 degrees and 3.33 m at 90 (towards the side the stick points, top = -y). The mean
+// line crossing of 300 standing shots from 10.5 m out with nobody else playing: standing, the
+// shot has no lag towards the body's run, and its random error is symmetric about the aim.
+TEST(FootballRuleTest, ShotAimFollowsTheStick) {
+  struct Case {
+    int stick;
+    float aim_y;
+  };
+  for (const Case& c : {Case{kRight, 0.0f}, Case{kTopRight, -2.07f}, Case{kBottomRight, 2.07f},
+                        Case{kTop, -3.33f}}) {
+    auto env = Make(k3v1, 5);
+    double sum = 0;
+    int crossed = 0;
+    for (int e = 0; e < 300; ++e) {
+      env->Reset();
+      env->set_right_team_idle_for_test(true);
+      ASSERT_TRUE(env->Step({kIdle, kIdle, kIdle}).ok());  // the kick-off step
+      auto players = env->mutable_players();
+      const int a = env->agent_player(0);
+      players[a].x = 44.5f;
+      players[a].y = 0;
+      players[a].vx = players[a].vy = 0;  // standing: no lag of the shot towards his run
+      players[a].fx = 1;
+      players[a].fy = 0;
+      players[a].direction = c.stick;
+      env->SetOwnerForTest(a);
+      env->KickForTest(a, kShot, 1);
+      for (int t = 0; t < 300 && !env->end_flags().any(); ++t) env->SubstepForTest();
+      if (env->end_flags().goal || env->end_flags().out_of_play) {
+        sum += env->ball().y;
+        ++crossed;
+      }
+    }
+    ASSERT_GT(crossed, 250) << c.stick;
+    std::printf("aim stick %d: mean crossing %.3f over %d (aim %.2f)\n", c.stick, sum / crossed,
+                crossed, c.aim_y);
+    EXPECT_NEAR(sum / crossed, c.aim_y, 0.2) << c.stick;
+  }
+}
+
+// R9's tackle hazard: 2.5 per second within 1.1 m of the carrier's ball from his front, x0.4
+// against dribbling, x0.3 from behind; so over one second a tackle in 1 - exp(-2.5) = 0.92,
+// 1 - exp(-1.0) = 0.63 and 1 - exp(-0.75) = 0.53 of 600 trials.
+TEST(FootballRuleTest, TackleHazard) {
+  struct Case {
+    bool dribble, behind;
+    double expected;
+  };
+  for (const Case& c :
+       {Case{false, false, 1 - std::exp(-2.5)}, Case{true, false, 1 - std::exp(-1.0)},
+        Case{false, true, 1 - std::exp(-0.75)}}) {
+    auto env = Make(k3v1, 11);
+    int tackled = 0;
+    for (int e = 0; e < 600; ++e) {
+      env->Reset();
+      auto players = env->mutable_players();
+      const int a = env->agent_player(0), cb = env->right_player(1);
+      for (Player* pl : {&players[a], &players[cb]}) {
+        pl->vx = pl->vy = pl->want_vx = pl->want_vy = 0;
+        pl->y = 10;
+      }
+      players[a].x = 20;
+      players[a].fx = 1;
+      players[a].fy = 0;
+      players[a].dribble = c.dribble;
+      // In front: 0.9 m beyond his ball (20.45, 10); behind: 100 degrees off his facing, 0.86 m
+      // from him (discs stay 0.8 m apart) and 1.04 m from the ball.
+      players[cb].x = c.behind ? 19.85f : 21.35f;
+      players[cb].y = c.behind ? 10.85f : 10.0f;
+      env->SetOwnerForTest(a);
+      for (int t = 0; t < 100 && env->owner() == a; ++t) env->SubstepForTest();
+      tackled += env->owner() != a;
+    }
+    EXPECT_NEAR(tackled / 600.0, c.expected, 0.06) << c.dribble << c.behind;
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
