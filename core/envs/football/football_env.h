@@ -231,6 +231,9 @@ class FootballEnv final : public Environment {
   void set_right_team_idle_for_test(bool idle) { right_idle_ = idle; }
   // Advances one substep (10 ms) without new actions (physics tests).
   void SubstepForTest() { Substep(0); }
+  // Forgets the loose ball's prediction, so that the next step predicts afresh (tests of the
+  // prediction's reuse).
+  void InvalidatePredictionForTest() { pred_valid_ = false; }
   // Kicks as a released button would: player p (the owner) plays `button` held `steps` steps.
   void KickForTest(int p, int button, int steps) { Kick(p, button, steps); }
   // Why the current episode ended (all false while it runs).

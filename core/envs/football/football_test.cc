@@ -489,6 +489,36 @@ TEST(FootballRuleTest, TackleHazard) {
   }
 }
 
+// R14's speed-up: while the ball only flies, each step reuses the last prediction of its flight
+// shifted by one step. Playing the same seeded random episodes with the prediction recomputed
+// every step must give bit-identical observations.
+TEST(FootballPhysicsTest, ReusedBallPredictionEqualsAFreshOne) {
+  for (const char* scenario : {k3v1, kCounter}) {
+    auto reused = Make(scenario, 7), fresh = Make(scenario, 7);
+    Rng rng(8);
+    const int n = reused->n_agents();
+    std::vector<int32_t> actions(n);
+    std::vector<float> obs_a(n * reused->spec().obs_size), obs_b(obs_a.size());
+    int steps = 0;
+    for (int e = 0; e < 100; ++e) {
+      reused->Reset();
+      fresh->Reset();
+      for (bool done = false; !done; ++steps) {
+        for (auto& a : actions) a = static_cast<int32_t>(rng.UniformInt(kNumActions));
+        fresh->InvalidatePredictionForTest();
+        auto ra = reused->Step(actions), rb = fresh->Step(actions);
+        ASSERT_TRUE(ra.ok() && rb.ok());
+        reused->WriteObservations(absl::MakeSpan(obs_a));
+        fresh->WriteObservations(absl::MakeSpan(obs_b));
+        ASSERT_EQ(obs_a, obs_b) << scenario << " episode " << e << " step " << steps;
+        ASSERT_EQ(ra->terminated, rb->terminated);
+        done = ra->terminated;
+      }
+    }
+    EXPECT_GT(steps, 2000) << scenario;
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Actions (P6-P8).
 
