@@ -272,15 +272,6 @@ void FootballEnv::ResetPerception() {
   std::fill(perception_.begin(), perception_.end(), perception_[perception_head_]);
 }
 
-void FootballEnv::SetOwnerForTest(int p) {
-  if (p < 0) {
-    owner_ = -1;
-  } else {
-    TakeOwnership(p);
-  }
-  ResetPerception();  // the test has placed everyone: no lagged view of the old places
-}
-
 // ---------------------------------------------------------------------------------------------
 // Observations and state (section 12; raw env units, no normalisation).
 

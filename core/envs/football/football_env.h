@@ -139,7 +139,8 @@ std::vector<OptionInfo> FootballOptionInfos();
 absl::StatusOr<FootballOptions> ParseFootballOptions(const EnvironmentOptions& options);
 
 // One player as the simulator holds it. Positions and velocities in metres and m/s in the
-// env-oriented frame; tests may edit them through mutable_players() to build situations.
+// env-oriented frame; tests edit them through FootballEnvTestPeer (football_test_peer.h) to
+// build situations.
 struct Player {
   bool left = true;
   Role role = Role::kCentralMid;
@@ -215,27 +216,14 @@ class FootballEnv final : public Environment {
   int n_agents() const { return scenario_.n_agents; }
   // Left players 0..n_left-1, then right players; left player of agent i: agent_player(i).
   absl::Span<const Player> players() const { return players_; }
-  absl::Span<Player> mutable_players() { return absl::MakeSpan(players_); }
   int n_left() const { return n_left_; }
   int agent_player(int agent) const { return n_left_ - scenario_.n_agents + agent; }
   int right_player(int k) const { return n_left_ + k; }
   const Ball& ball() const { return ball_; }
-  Ball& mutable_ball() { return ball_; }
   // The player index owning the ball, -1 when it is loose.
   int owner() const { return owner_; }
-  // Makes player p the owner (tests); -1 makes the ball loose.
-  void SetOwnerForTest(int p);
   // The last pass's receiver (player index), -1 before any pass this episode.
   int last_pass_receiver() const { return last_pass_receiver_; }
-  // Disables the right team's AI and keeper saves (tests of the left side's rules alone).
-  void set_right_team_idle_for_test(bool idle) { right_idle_ = idle; }
-  // Advances one substep (10 ms) without new actions (physics tests).
-  void SubstepForTest() { Substep(0); }
-  // Forgets the loose ball's prediction, so that the next step predicts afresh (tests of the
-  // prediction's reuse).
-  void InvalidatePredictionForTest() { pred_valid_ = false; }
-  // Kicks as a released button would: player p (the owner) plays `button` held `steps` steps.
-  void KickForTest(int p, int button, int steps) { Kick(p, button, steps); }
   // Why the current episode ended (all false while it runs).
   const EndFlags& end_flags() const { return end_; }
   // What happened in the current episode so far.
@@ -252,6 +240,8 @@ class FootballEnv final : public Environment {
   }
 
  private:
+  friend class FootballEnvTestPeer;  // football_test_peer.h: tests build situations
+
   void BuildSpec();
   void ApplyAction(int agent, int action);
   void Decide();  // desired velocities of everyone, once per env step

@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "core/envs/football/football_env.h"
 #include "core/envs/football/football_scripts.h"
+#include "core/envs/football/football_test_peer.h"
 #include "core/envs/registry.h"
 #include "core/envs/scripted.h"
 #include "core/util/rng.h"
@@ -18,6 +19,8 @@
 
 namespace cadp::football {
 namespace {
+
+using Peer = FootballEnvTestPeer;
 
 constexpr char k3v1[] = "football/academy_3_vs_1_with_keeper";
 constexpr char kCounter[] = "football/academy_counterattack_easy";
@@ -186,8 +189,8 @@ TEST(FootballPhysicsTest, GroundRollFrom15MetresPerSecond) {
 TEST(FootballPhysicsTest, GroundPassOverTenMetres) {
   auto env = Make(k3v1);
   env->Reset();
-  env->set_right_team_idle_for_test(true);
-  auto players = env->mutable_players();
+  Peer::SetRightTeamIdle(*env, true);
+  auto players = Peer::players(*env);
   const int passer = env->agent_player(0), receiver = env->agent_player(1);
   players[passer].x = 20;
   players[passer].y = 0;
@@ -195,9 +198,9 @@ TEST(FootballPhysicsTest, GroundPassOverTenMetres) {
   players[receiver].y = 0;
   players[env->agent_player(2)].x = 20;
   players[env->agent_player(2)].y = 30;
-  env->SetOwnerForTest(passer);
+  Peer::SetOwner(*env, passer);
   players[passer].direction = kRight;
-  env->KickForTest(passer, kShortPass, 1);
+  Peer::Kick(*env, passer, kShortPass, 1);
   EXPECT_EQ(env->last_pass_receiver(), receiver);
   Ball b = env->ball();
   const float speed = std::sqrt(b.vx * b.vx + b.vy * b.vy + b.vz * b.vz);
@@ -216,7 +219,7 @@ TEST(FootballPhysicsTest, GroundPassOverTenMetres) {
 std::unique_ptr<FootballEnv> SprintRight(int idle_steps) {
   auto env = Make(k3v1);
   env->Reset();
-  env->set_right_team_idle_for_test(true);
+  Peer::SetRightTeamIdle(*env, true);
   EXPECT_TRUE(env->Step({kIdle, kRight, kIdle}).ok());
   EXPECT_TRUE(env->Step({kIdle, kSprint, kIdle}).ok());
   for (int k = 0; k < idle_steps; ++k) EXPECT_TRUE(env->Step({kIdle, kIdle, kIdle}).ok());
@@ -245,26 +248,26 @@ TEST(FootballPhysicsTest, GoalMouthAndLines) {
                         Case{0.0f, 2.8f, false}}) {
     auto env = Make(k3v1);
     env->Reset();
-    env->set_right_team_idle_for_test(true);
-    Ball& b = env->mutable_ball();
+    Peer::SetRightTeamIdle(*env, true);
+    Ball& b = Peer::ball(*env);
     b.x = 54.0f;
     b.y = c.y;
     b.z = c.z;
     b.vx = 20;
     b.vz = 0.6f;  // about level over the next 0.06 s
-    for (int k = 0; k < 20 && !env->end_flags().any(); ++k) env->SubstepForTest();
+    for (int k = 0; k < 20 && !env->end_flags().any(); ++k) Peer::Substep(*env);
     EXPECT_EQ(env->end_flags().goal, c.goal) << c.y << " " << c.z;
     EXPECT_EQ(env->end_flags().out_of_play, !c.goal) << c.y << " " << c.z;
   }
   // A ball over the side line.
   auto env = Make(k3v1);
   env->Reset();
-  env->set_right_team_idle_for_test(true);
-  Ball& b = env->mutable_ball();
+  Peer::SetRightTeamIdle(*env, true);
+  Ball& b = Peer::ball(*env);
   b.x = 20;
   b.y = 35.5f;
   b.vy = 10;
-  for (int k = 0; k < 20 && !env->end_flags().any(); ++k) env->SubstepForTest();
+  for (int k = 0; k < 20 && !env->end_flags().any(); ++k) Peer::Substep(*env);
   EXPECT_TRUE(env->end_flags().out_of_play);
 }
 
@@ -275,18 +278,18 @@ TEST(FootballRuleTest, TrapOnlyBelowTwentyMetresPerSecond) {
     auto env = Make(k3v1);
     env->Reset();
     const int cb = env->right_player(1);
-    Player& d = env->mutable_players()[cb];
+    Player& d = Peer::players(*env)[cb];
     d.x = -15;
     d.y = 20;
     d.vx = d.vy = d.want_vx = d.want_vy = 0;
     d.fx = -1;
     d.fy = 0;
-    Ball& b = env->mutable_ball();
+    Ball& b = Peer::ball(*env);
     b = Ball();
     b.x = -18;
     b.y = 20;
     b.vx = speed;
-    for (int k = 0; k < 60 && !env->end_flags().any(); ++k) env->SubstepForTest();
+    for (int k = 0; k < 60 && !env->end_flags().any(); ++k) Peer::Substep(*env);
     const int touched = env->events().trap_fails + (env->owner() == cb ? 1 : 0);
     if (speed > 20) {
       EXPECT_EQ(touched, 0) << speed;
@@ -307,18 +310,18 @@ TEST(FootballRuleTest, KeeperJudgesEachShotOnce) {
   for (const Case& c : {Case{0.0f, 0.0f, 15.0f, false}, Case{-3.0f, 3.3f, 28.0f, true}}) {
     auto env = Make(k3v1);
     env->Reset();
-    Player& k = env->mutable_players()[env->right_player(0)];
+    Player& k = Peer::players(*env)[env->right_player(0)];
     k.x = 54.3f;
     k.y = c.keeper_y;
     k.vx = k.vy = k.want_vx = k.want_vy = 0;
-    Ball& b = env->mutable_ball();
+    Ball& b = Peer::ball(*env);
     b = Ball();
     b.x = 45;
     const float dx = 55.17f - b.x, dy = c.aim_y, d = std::hypot(dx, dy);
     b.vx = c.speed * dx / d;
     b.vy = c.speed * dy / d;
     for (int t = 0; t < 150 && !env->end_flags().any() && env->owner() < 0; ++t) {
-      env->SubstepForTest();
+      Peer::Substep(*env);
     }
     EXPECT_EQ(env->events().keeper_checks, 1) << c.aim_y;
     EXPECT_EQ(env->end_flags().goal, c.goal) << c.aim_y;
@@ -333,8 +336,8 @@ TEST(FootballRuleTest, KeeperJudgesEachShotOnce) {
 TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   auto env = Make(k3v1);
   env->Reset();
-  env->set_right_team_idle_for_test(true);
-  Ball& b = env->mutable_ball();
+  Peer::SetRightTeamIdle(*env, true);
+  Ball& b = Peer::ball(*env);
   b.x = 53;
   b.y = 0;
   b.vx = 25;
@@ -345,7 +348,7 @@ TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   EXPECT_TRUE(r->info.Won(env->spec()));
 
   env->Reset();
-  env->mutable_ball().x = -1;  // the ball in our half
+  Peer::ball(*env).x = -1;  // the ball in our half
   r = env->Step({kIdle, kIdle, kIdle});
   ASSERT_TRUE(r.ok());
   EXPECT_TRUE(r->terminated);
@@ -356,7 +359,7 @@ TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   // The time limit is a terminal step too: -1, truncated.
   auto limited = Make(k3v1, 1, Opts("episode_limit", "2"));
   limited->Reset();
-  limited->set_right_team_idle_for_test(true);
+  Peer::SetRightTeamIdle(*limited, true);
   ASSERT_TRUE(limited->Step({kIdle, kIdle, kIdle}).ok());
   r = limited->Step({kIdle, kIdle, kIdle});
   ASSERT_TRUE(r.ok());
@@ -368,9 +371,9 @@ TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
   // GRF's scoring reward: +1 for the goal, nothing else.
   auto scoring = Make(k3v1, 1, Opts("reward", "scoring"));
   scoring->Reset();
-  scoring->set_right_team_idle_for_test(true);
-  scoring->mutable_ball().x = 53;
-  scoring->mutable_ball().vx = 25;
+  Peer::SetRightTeamIdle(*scoring, true);
+  Peer::ball(*scoring).x = 53;
+  Peer::ball(*scoring).vx = 25;
   r = scoring->Step({kIdle, kIdle, kIdle});
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->reward, 1.0f);
@@ -384,23 +387,23 @@ TEST(FootballRewardTest, GoalIsTheWinAndOtherEndsCostOne) {
 TEST(FootballRewardTest, CheckpointRingsFollowTheBall) {
   auto env = Make(k3v1, 1, Opts("reward", "checkpoints"));
   env->Reset();
-  env->set_right_team_idle_for_test(true);
+  Peer::SetRightTeamIdle(*env, true);
   const int a = env->agent_player(0);
-  Player& pl = env->mutable_players()[a];
+  Player& pl = Peer::players(*env)[a];
   pl.x = 34.1f;
   pl.y = 0;
   pl.vx = pl.vy = 0;
   pl.fx = 1;
   pl.fy = 0;
-  env->SetOwnerForTest(a);
+  Peer::SetOwner(*env, a);
   auto r = env->Step({kIdle, kIdle, kIdle});  // the kick-off step: nobody moves
   ASSERT_TRUE(r.ok());
   EXPECT_NEAR(r->reward, 0.8 / 3, 1e-5);
   r = env->Step({kIdle, kIdle, kIdle});  // the same rings are not paid twice
   ASSERT_TRUE(r.ok());
   EXPECT_NEAR(r->reward, 0.0, 1e-6);
-  Ball& b = env->mutable_ball();  // a goal pays what is left: 0.2 to agent 0, 1.0 to the others
-  env->SetOwnerForTest(-1);
+  Ball& b = Peer::ball(*env);  // a goal pays what is left: 0.2 to agent 0, 1.0 to the others
+  Peer::SetOwner(*env, -1);
   b.x = 53;
   b.y = 0;
   b.z = kBallRadius;
@@ -427,9 +430,9 @@ TEST(FootballRuleTest, ShotAimFollowsTheStick) {
     int crossed = 0;
     for (int e = 0; e < 300; ++e) {
       env->Reset();
-      env->set_right_team_idle_for_test(true);
+      Peer::SetRightTeamIdle(*env, true);
       ASSERT_TRUE(env->Step({kIdle, kIdle, kIdle}).ok());  // the kick-off step
-      auto players = env->mutable_players();
+      auto players = Peer::players(*env);
       const int a = env->agent_player(0);
       players[a].x = 44.5f;
       players[a].y = 0;
@@ -437,9 +440,9 @@ TEST(FootballRuleTest, ShotAimFollowsTheStick) {
       players[a].fx = 1;
       players[a].fy = 0;
       players[a].direction = c.stick;
-      env->SetOwnerForTest(a);
-      env->KickForTest(a, kShot, 1);
-      for (int t = 0; t < 300 && !env->end_flags().any(); ++t) env->SubstepForTest();
+      Peer::SetOwner(*env, a);
+      Peer::Kick(*env, a, kShot, 1);
+      for (int t = 0; t < 300 && !env->end_flags().any(); ++t) Peer::Substep(*env);
       if (env->end_flags().goal || env->end_flags().out_of_play) {
         sum += env->ball().y;
         ++crossed;
@@ -467,7 +470,7 @@ TEST(FootballRuleTest, TackleHazard) {
     int tackled = 0;
     for (int e = 0; e < 600; ++e) {
       env->Reset();
-      auto players = env->mutable_players();
+      auto players = Peer::players(*env);
       const int a = env->agent_player(0), cb = env->right_player(1);
       for (Player* pl : {&players[a], &players[cb]}) {
         pl->vx = pl->vy = pl->want_vx = pl->want_vy = 0;
@@ -481,8 +484,8 @@ TEST(FootballRuleTest, TackleHazard) {
       // from him (discs stay 0.8 m apart) and 1.04 m from the ball.
       players[cb].x = c.behind ? 19.85f : 21.35f;
       players[cb].y = c.behind ? 10.85f : 10.0f;
-      env->SetOwnerForTest(a);
-      for (int t = 0; t < 100 && env->owner() == a; ++t) env->SubstepForTest();
+      Peer::SetOwner(*env, a);
+      for (int t = 0; t < 100 && env->owner() == a; ++t) Peer::Substep(*env);
       tackled += env->owner() != a;
     }
     EXPECT_NEAR(tackled / 600.0, c.expected, 0.06) << c.dribble << c.behind;
@@ -505,7 +508,7 @@ TEST(FootballPhysicsTest, ReusedBallPredictionEqualsAFreshOne) {
       fresh->Reset();
       for (bool done = false; !done; ++steps) {
         for (auto& a : actions) a = static_cast<int32_t>(rng.UniformInt(kNumActions));
-        fresh->InvalidatePredictionForTest();
+        Peer::InvalidatePrediction(*fresh);
         auto ra = reused->Step(actions), rb = fresh->Step(actions);
         ASSERT_TRUE(ra.ok() && rb.ok());
         reused->WriteObservations(absl::MakeSpan(obs_a));
@@ -720,7 +723,7 @@ double KeeperTrial(float x, float y, const std::vector<int>& sticks, int episode
   for (int e = 0; e < episodes; ++e) {
     env->Reset();
     EXPECT_TRUE(env->Step({kIdle, kIdle, kIdle}).ok());  // the kick-off step
-    auto players = env->mutable_players();
+    auto players = Peer::players(*env);
     const int a = env->agent_player(0);
     players[env->right_player(1)].x = -58;  // the centre-back far away
     players[env->right_player(1)].y = 38;
@@ -736,7 +739,7 @@ double KeeperTrial(float x, float y, const std::vector<int>& sticks, int episode
     players[a].fx = gx / gd;
     players[a].fy = gy / gd;
     players[a].direction = kRight;
-    env->SetOwnerForTest(a);
+    Peer::SetOwner(*env, a);
     const int stick = sticks[rng.UniformInt(sticks.size())];
     std::vector<std::vector<int32_t>> plan = {{stick, kIdle, kIdle}, {kShot, kIdle, kIdle}};
     for (int step = 0;; ++step) {
