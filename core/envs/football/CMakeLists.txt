@@ -2,7 +2,9 @@
 # registry can call RegisterFootballScenarios().
 target_sources(cadp_envs PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/football_env.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/football_rules.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/football_actions.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/football_ai.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/football_physics.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/football_scripts.cc
 )
 

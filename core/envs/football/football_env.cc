@@ -1,5 +1,7 @@
 // The football environment: scenarios, options, the spec, observations and state, the step's
-// episode ends and reward, frames and registration. The rules of play are in football_rules.cc.
+// episode ends and reward, frames and registration. The rules of play are in
+// football_actions.cc (actions, kicks), football_ai.cc (decisions) and football_physics.cc
+// (substeps: movement, the ball, possession, tackles, saves).
 #include "core/envs/football/football_env.h"
 
 #include <algorithm>
