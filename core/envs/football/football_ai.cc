@@ -294,7 +294,7 @@ void FootballEnv::DecidePresser(int p) {
   const float gdx = gx - cx, gdy = -cy, gd = std::max(Len(gdx, gdy), 1e-3f);
   const float ux = gdx / gd, uy = gdy / gd;
   if (Len(v.bx - pl.x, v.by - pl.y) < 2.5f) {
-    SetWant(pl, v.bx + 0.15f * v.bvx, v.by + 0.15f * v.bvy, pl.top_speed);
+    SetWantMoving(pl, v.bx + 0.15f * v.bvx, v.by + 0.15f * v.bvy, v.bvx, v.bvy, pl.top_speed);
     return;
   }
   if (Len(cx - pl.x, cy - pl.y) < h) {
@@ -302,8 +302,8 @@ void FootballEnv::DecidePresser(int p) {
     // from the carrier, 0.8 m further goal-wards, 0.14 s of the carrier's run ahead.
     const float rx = pl.x - cx, ry = pl.y - cy, along = rx * ux + ry * uy;
     const float s = along > 0.1f ? std::min((rx * rx + ry * ry) / (2.0f * along), gd) : 0.0f;
-    SetWant(pl, cx + ux * (s + 0.8f) + 0.14f * cvx, cy + uy * (s + 0.8f) + 0.14f * cvy,
-            pl.top_speed);
+    SetWantMoving(pl, cx + ux * (s + 0.8f) + 0.14f * cvx, cy + uy * (s + 0.8f) + 0.14f * cvy, cvx,
+                  cvy, pl.top_speed);
     return;
   }
   if (marked == c) {

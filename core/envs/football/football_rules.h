@@ -76,6 +76,20 @@ inline void SetWant(Player& pl, float tx, float ty, float max_speed) {
   pl.want_vy = dy / d * speed;
 }
 
+// SetWant for a target moving at (tvx, tvy): its velocity plus the arrival term, capped
+// [DES]. The plain arrival rule trails a target moving at v by v / 2.6 (1.9 m at walking
+// pace), which let a walking carrier keep a hunting defender at 3-4 m forever.
+inline void SetWantMoving(Player& pl, float tx, float ty, float tvx, float tvy, float max_speed) {
+  float wx = tvx + 2.6f * (tx - pl.x), wy = tvy + 2.6f * (ty - pl.y);
+  const float w = Len(wx, wy);
+  if (w > max_speed) {
+    wx *= max_speed / w;
+    wy *= max_speed / w;
+  }
+  pl.want_vx = wx;
+  pl.want_vy = wy;
+}
+
 }  // namespace cadp::football
 
 #endif  // CADP_CORE_ENVS_FOOTBALL_FOOTBALL_RULES_H_

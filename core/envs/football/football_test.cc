@@ -825,6 +825,26 @@ TEST(FootballScriptedTest, T6PassDrawTheKeeperSquare) {
   EXPECT_LE(t6.win_rate(), 0.75);
 }
 
+// A stalling carrier (3 vs 1's counterpart of T8, ours; the trained CADP-QMIX policy's play):
+// agent 0 walks the ball down to the touch line and to and fro along it, the others idle.
+// The centre-back has to win it: most episodes end by a possession change, well before the
+// 150-step limit.
+TEST(FootballScriptedTest, StallingCarrierLosesTheBall) {
+  const Stats a = Play(
+      k3v1,
+      [](const FootballEnv& env, int step, Rng&, std::vector<int32_t>& x) {
+        std::fill(x.begin(), x.end(), kIdle);
+        const Player& c = env.players()[env.agent_player(0)];
+        // Down to the line, then to and fro along it (3 s each way), never towards goal.
+        x[0] = step < 2 ? kIdle : c.y < 30.0f ? kBottom : (step / 30) % 2 == 0 ? kLeft : kRight;
+      },
+      300, 1);
+  std::printf("stalling carrier: possession lost %d of %d, at step %.1f; time limits %d\n",
+              a.possession_changes, a.episodes, a.change_step, a.limits);
+  EXPECT_GE(a.possession_changes, a.episodes * 8 / 10);
+  EXPECT_LE(a.change_step, 60);
+}
+
 // T9's ordering where it holds: the best scripted 3 vs 1 play (T6) beats the best scripted
 // counterattack_easy play (run-and-shoot; no T7 script yet) and random play on both.
 TEST(FootballScriptedTest, T9BestScriptedThreeVsOneBeatsCounterattackAndRandom) {
