@@ -805,7 +805,7 @@ TEST(FootballScriptedTest, DISABLED_T5PassThenShoot) {
 }
 
 // T6's "pass, draw the keeper, square" in 3 vs 1 (pass-and-square): the spec asks for at least
-// T5 and "around 50-75%". Measured 0.45 over 1000 episodes (seed 1; 0.48 and 0.445 over 200 with
+// T5 and "around 50-75%". Measured 0.46 over 1000 episodes (seed 1; 0.47 and 0.42 over 200 with
 // seeds 1 and 2): the square pass beats the keeper that parries T5's direct shots, so 3 vs 1's
 // commit-then-square dynamic is there, a little under the spec's centre.
 TEST(FootballScriptedTest, T6PassDrawTheKeeperSquare) {
