@@ -295,6 +295,7 @@ void FootballEnv::ClaimLooseBall() {
   if (ball_.z > 0.5f) return;
   int best = -1;
   float best_d = 1e9f;
+  bool best_hands = false;
   for (int p = 0; p < n_players_; ++p) {
     const Player& pl = players_[p];
     if (pl.no_claim > 0 || (!pl.left && right_idle_)) continue;
@@ -308,13 +309,14 @@ void FootballEnv::ClaimLooseBall() {
     if (d <= (hands ? 1.2f : 1.0f) && d < best_d) {
       best = p;
       best_d = d;
+      best_hands = hands;
     }
   }
   if (best < 0) return;
   Player& pl = players_[best];
   const float rel = std::sqrt((ball_.vx - pl.vx) * (ball_.vx - pl.vx) +
                               (ball_.vy - pl.vy) * (ball_.vy - pl.vy) + ball_.vz * ball_.vz);
-  const bool hands = pl.brain == Brain::kKeeper && !pl.left && InBox(pl.x, pl.y, true);
+  const bool hands = best_hands;
   // R4's trap covers 6-20 m/s of relative speed; a faster ball goes past an outfielder's feet
   // untouched [DES: R4 gives no rule above 20 m/s, and GRF allows possession at <= 6 m/s only].
   if (!hands && rel > 20.0f) return;
